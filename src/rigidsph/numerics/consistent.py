@@ -1,0 +1,333 @@
+"""Consistent SPH derivative operators (METHOD.md §3) as Numba kernels.
+
+All kernels act on the CSR pair list of :mod:`rigidsph.numerics.neighbours` (pair p of
+particle i holds r_ij = r_i − r_j, |r_ij| and W'(|r_ij|)), loop over particles i in
+[lo, hi) in parallel, and write only to row i of their outputs (no atomics), so that they
+translate one-to-one to GPU threads.
+
+* B_i = [Σ_j ω_j ∇W_ij ⊗ (r_j − r_i)]⁻¹                         (s5, s6)
+* ⟨∇u⟩_i = B_i · Σ_j ω_j (u_j − u_i) ∇W_ij                       (s5)
+* B̂_i solves B̂_i : A_i = −I,                                    (s14, s15)
+  A_abcd = Σ_j ω_j W'_ij r_ij e_a e_b e_c e_d + [Σ_j ω_j W'_ij e_a e_b e_e] B_ef [Σ_k ω_k W'_ik r_ik² e_f e_c e_d]
+* ⟨∇²u⟩_i = B̂_i : Σ_j 2 ω_j (e_ij ⊗ ∇W_ij) [(u_i − u_j)/r_ij − e_ij · ⟨∇u⟩_i]
+
+A particle whose moment matrix (for B) or A-system (for B̂) is singular gets the identity and
+a flag (bit 1: B, bit 2: B̂); callers decide whether that is an error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+BLOCK = 256  # particles per parallel work item (scratch arrays are allocated per block)
+FLAG_B = 1
+FLAG_BHAT = 2
+SINGULAR_DET = 1e-8  # |det M| below this (M ≈ I in a full support) marks B as undetermined
+SINGULAR_PIVOT = 1e-10  # relative pivot below this marks the B̂ system as undetermined
+
+
+@njit(cache=True, inline="always")
+def _invert_sym(m, out, d):
+    """Invert the symmetric d×d matrix m (d = 1, 2, 3) into out; return its determinant."""
+    if d == 1:
+        det = m[0, 0]
+        if det != 0.0:
+            out[0, 0] = 1.0 / det
+        return det
+    if d == 2:
+        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+        if det != 0.0:
+            inv = 1.0 / det
+            out[0, 0] = m[1, 1] * inv
+            out[1, 1] = m[0, 0] * inv
+            out[0, 1] = -m[0, 1] * inv
+            out[1, 0] = -m[1, 0] * inv
+        return det
+    c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+    c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+    c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+    det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+    if det != 0.0:
+        inv = 1.0 / det
+        out[0, 0] = c00 * inv
+        out[1, 0] = c01 * inv
+        out[2, 0] = c02 * inv
+        out[0, 1] = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) * inv
+        out[1, 1] = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) * inv
+        out[2, 1] = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) * inv
+        out[0, 2] = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) * inv
+        out[1, 2] = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) * inv
+        out[2, 2] = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) * inv
+    return det
+
+
+@njit(cache=True, inline="always")
+def _solve_inplace(g, rhs, n):
+    """Gaussian elimination with partial pivoting on the n×n system g x = rhs (x → rhs).
+    Returns False when a pivot is negligible relative to the largest entry."""
+    scale = 0.0
+    for r in range(n):
+        for c in range(n):
+            v = abs(g[r, c])
+            if v > scale:
+                scale = v
+    if scale == 0.0:
+        return False
+    for k in range(n):
+        piv = k
+        best = abs(g[k, k])
+        for r in range(k + 1, n):
+            v = abs(g[r, k])
+            if v > best:
+                best = v
+                piv = r
+        if best < SINGULAR_PIVOT * scale:
+            return False
+        if piv != k:
+            for c in range(n):
+                t = g[k, c]
+                g[k, c] = g[piv, c]
+                g[piv, c] = t
+            t = rhs[k]
+            rhs[k] = rhs[piv]
+            rhs[piv] = t
+        inv = 1.0 / g[k, k]
+        for r in range(k + 1, n):
+            f = g[r, k] * inv
+            if f != 0.0:
+                for c in range(k, n):
+                    g[r, c] -= f * g[k, c]
+                rhs[r] -= f * rhs[k]
+    for k in range(n - 1, -1, -1):
+        s = rhs[k]
+        for c in range(k + 1, n):
+            s -= g[k, c] * rhs[c]
+        rhs[k] = s / g[k, k]
+    return True
+
+
+@njit(cache=True, inline="always")
+def _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4):
+    """Moments of particle i's pairs in 2-D, accumulated in registers:
+    M = −Σ ω W' r e e, Q = Σ ω W' eee, T = Σ ω W' r² eee, A1 = Σ ω W' r eeee
+    (component order of tensors.symmetric_tables(2))."""
+    m00 = m01 = m11 = 0.0
+    q0 = q1 = q2 = q3_ = 0.0
+    t0 = t1 = t2 = t3_ = 0.0
+    a0 = a1 = a2 = a3 = a4_ = 0.0
+    for p in range(start[i], start[i + 1]):
+        rr = r[p]
+        inv_r = 1.0 / rr
+        x = dx[p, 0] * inv_r
+        y = dx[p, 1] * inv_r
+        wv = vol[nbr[p]] * dw[p]
+        c4 = wv * rr
+        xx = x * x
+        xy = x * y
+        yy = y * y
+        m00 -= c4 * xx
+        m01 -= c4 * xy
+        m11 -= c4 * yy
+        if want_bhat:
+            xxx = xx * x
+            xxy = xx * y
+            xyy = x * yy
+            yyy = yy * y
+            q0 += wv * xxx
+            q1 += wv * xxy
+            q2 += wv * xyy
+            q3_ += wv * yyy
+            c2 = c4 * rr
+            t0 += c2 * xxx
+            t1 += c2 * xxy
+            t2 += c2 * xyy
+            t3_ += c2 * yyy
+            a0 += c4 * xx * xx
+            a1 += c4 * xx * xy
+            a2 += c4 * xx * yy
+            a3 += c4 * xy * yy
+            a4_ += c4 * yy * yy
+    m[0, 0] = m00
+    m[0, 1] = m01
+    m[1, 0] = m01
+    m[1, 1] = m11
+    if want_bhat:
+        q3[0] = q0
+        q3[1] = q1
+        q3[2] = q2
+        q3[3] = q3_
+        t3[0] = t0
+        t3[1] = t1
+        t3[2] = t2
+        t3[3] = t3_
+        a4[0] = a0
+        a4[1] = a1
+        a4[2] = a2
+        a4[3] = a3
+        a4[4] = a4_
+
+
+@njit(cache=True, inline="always")
+def _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4):
+    """Moments of particle i's pairs in any dimension (table-driven; used for 3-D)."""
+    d = dx.shape[1]
+    m[:, :] = 0.0
+    q3[:] = 0.0
+    t3[:] = 0.0
+    a4[:] = 0.0
+    for p in range(start[i], start[i + 1]):
+        rr = r[p]
+        inv_r = 1.0 / rr
+        for a in range(d):
+            e[a] = dx[p, a] * inv_r
+        wv = vol[nbr[p]] * dw[p]
+        for a in range(d):
+            for b in range(a, d):
+                m[a, b] -= wv * rr * e[a] * e[b]
+        if want_bhat:
+            for k in range(idx3.shape[0]):
+                mono = e[idx3[k, 0]] * e[idx3[k, 1]] * e[idx3[k, 2]]
+                q3[k] += wv * mono
+                t3[k] += wv * rr * rr * mono
+            for k in range(idx4.shape[0]):
+                a4[k] += wv * rr * e[idx4[k, 0]] * e[idx4[k, 1]] * e[idx4[k, 2]] * e[idx4[k, 3]]
+    for a in range(d):
+        for b in range(a):
+            m[a, b] = m[b, a]
+
+
+@njit(cache=True, parallel=True)
+def correction_kernel(lo, hi, start, nbr, dx, r, dw, vol, idx2, map2, mult2, idx3, map3,
+                      idx4, map4, want_bhat, B, Bhat, flag):
+    """B_i and (if want_bhat) B̂_i for i in [lo, hi) from one neighbour loop (METHOD §3)."""
+    d = dx.shape[1]
+    n2 = idx2.shape[0]
+    n3 = idx3.shape[0]
+    n4 = idx4.shape[0]
+    nblk = (hi - lo + BLOCK - 1) // BLOCK
+    for blk in prange(nblk):
+        m = np.empty((d, d))
+        binv = np.empty((d, d))
+        e = np.empty(d)
+        q3 = np.empty(n3)
+        t3 = np.empty(n3)
+        a4 = np.empty(n4)
+        v = np.empty((n2, d))
+        g = np.empty((n2, n2))
+        rhs = np.empty(n2)
+        i0 = lo + blk * BLOCK
+        i1 = min(hi, i0 + BLOCK)
+        for i in range(i0, i1):
+            if d == 2:
+                _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4)
+            else:
+                _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e,
+                                    m, q3, t3, a4)
+            det = _invert_sym(m, binv, d)
+            f = 0
+            if not (abs(det) > SINGULAR_DET):
+                f |= 1
+                binv[:, :] = 0.0
+                for a in range(d):
+                    binv[a, a] = 1.0
+            for a in range(d):
+                for b in range(d):
+                    B[i, a, b] = binv[a, b]
+            if want_bhat:
+                # v[s, f] = Σ_e Q_{ab e} B_{e f} for s = (a, b)
+                for s in range(n2):
+                    a = idx2[s, 0]
+                    b = idx2[s, 1]
+                    for ff in range(d):
+                        acc = 0.0
+                        for ee in range(d):
+                            acc += q3[map3[a, b, ee]] * binv[ee, ff]
+                        v[s, ff] = acc
+                # row ρ = (c, dd) symmetric pair, column s = (a, b):  Σ_s mult_s A_{ab c dd} X_s = −δ_{c dd}
+                for row in range(n2):
+                    c = idx2[row, 0]
+                    dd = idx2[row, 1]
+                    for s in range(n2):
+                        a = idx2[s, 0]
+                        b = idx2[s, 1]
+                        acc = a4[map4[a, b, c, dd]]
+                        for ff in range(d):
+                            acc += v[s, ff] * t3[map3[ff, c, dd]]
+                        g[row, s] = mult2[s] * acc
+                    rhs[row] = -1.0 if c == dd else 0.0
+                ok = _solve_inplace(g, rhs, n2)
+                if not ok:
+                    f |= 2
+                    for a in range(d):
+                        for b in range(d):
+                            Bhat[i, a, b] = 1.0 if a == b else 0.0
+                else:
+                    for a in range(d):
+                        for b in range(d):
+                            Bhat[i, a, b] = rhs[map2[a, b]]
+            flag[i] = f
+
+
+@njit(cache=True, parallel=True)
+def gradient_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, f, out):
+    """⟨∇f⟩_i = B_i · Σ_j ω_j (f_j − f_i) W'_ij e_ij for fields f (N, k) → out (N, k, d)."""
+    d = dx.shape[1]
+    k = f.shape[1]
+    for i in prange(lo, hi):
+        for q in range(k):
+            fi = f[i, q]
+            g0 = g1 = g2 = 0.0
+            for p in range(start[i], start[i + 1]):
+                c = vol[nbr[p]] * dw[p] / r[p] * (f[nbr[p], q] - fi)
+                g0 += c * dx[p, 0]
+                if d > 1:
+                    g1 += c * dx[p, 1]
+                if d > 2:
+                    g2 += c * dx[p, 2]
+            for a in range(d):
+                s = B[i, a, 0] * g0
+                if d > 1:
+                    s += B[i, a, 1] * g1
+                if d > 2:
+                    s += B[i, a, 2] * g2
+                out[i, q, a] = s
+
+
+@njit(cache=True, parallel=True)
+def laplacian_kernel(lo, hi, start, nbr, dx, r, dw, vol, Bhat, f, gradf, out):
+    """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for f (N, k)."""
+    d = dx.shape[1]
+    k = f.shape[1]
+    for i in prange(lo, hi):
+        b00 = Bhat[i, 0, 0]
+        b01 = b02 = b11 = b12 = b22 = 0.0
+        if d > 1:
+            b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
+            b11 = Bhat[i, 1, 1]
+        if d > 2:
+            b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
+            b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
+            b22 = Bhat[i, 2, 2]
+        for q in range(k):
+            fi = f[i, q]
+            g0 = gradf[i, q, 0]
+            g1 = gradf[i, q, 1] if d > 1 else 0.0
+            g2 = gradf[i, q, 2] if d > 2 else 0.0
+            acc = 0.0
+            for p in range(start[i], start[i + 1]):
+                j = nbr[p]
+                x0 = dx[p, 0]
+                eg = x0 * g0
+                ebe = b00 * x0 * x0
+                if d > 1:
+                    x1 = dx[p, 1]
+                    eg += x1 * g1
+                    ebe += x1 * (b01 * x0 + b11 * x1)
+                if d > 2:
+                    x2 = dx[p, 2]
+                    eg += x2 * g2
+                    ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
+                inv_r = 1.0 / r[p]
+                acc += vol[j] * dw[p] * ebe * inv_r * inv_r * inv_r * ((fi - f[j, q]) - eg)
+            out[i, q] = 2.0 * acc
