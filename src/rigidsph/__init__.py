@@ -1,1 +1,28 @@
-"""rigidsph."""
+"""rigidsph: rigid bodies in viscous fluid by consistent weakly compressible SPH.
+
+Implements Hashemi, Fatehi & Manzari (Int. J. Non-Linear Mech. 47, 2012): corrected first
+and second derivatives, the modified continuity equation, single-layer no-slip solid
+boundaries and rigid-body coupling. See docs/ for the method, validation and performance.
+
+Python API::
+
+    import rigidsph
+    case = rigidsph.Case.from_toml("cases/single_disk.toml", overrides={"time.end": 0.1})
+    history = rigidsph.run(case, out="runs/demo")     # {body: {column: array}}
+"""
+
+__version__ = "0.1.0"
+
+from .io.case import Case  # noqa: E402
+
+
+def run(case, out="runs/case", threads=None, quiet=True):
+    """Run ``case`` (a Case) into folder ``out``; return the body history as arrays,
+    ``{body name: {"time": ..., "x": ..., "vy": ..., ...}}`` (columns of bodies.csv)."""
+    from .solver.simulation import load_history, run_case
+
+    run_case(case, out, threads=threads, quiet=quiet)
+    return load_history(out)
+
+
+__all__ = ["Case", "run", "__version__"]

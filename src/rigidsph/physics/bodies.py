@@ -1,0 +1,281 @@
+"""Rigid solids: walls, free bodies, fixed obstacles and bodies in prescribed motion (METHOD §7).
+
+Every solid has an index s. Its surface particles carry body-frame offsets so that their
+world positions, normals, velocities V_b = U + Ω × (r_b − r_c) and accelerations
+a_b = A + α × (r_b − r_c) + Ω × (Ω × (r_b − r_c)) follow the solid's pose. Free bodies obey
+M dU/dt = f + b, I dΩ/dt = m with buoyancy b = (M − ρ_f V̄) g in the dynamic-pressure
+formulation (b = M g when gravity acts in the fluid). This module is 2-D for the rotation
+(Ω is a scalar); the translational arrays have shape (S, d).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+WALL, FREE, FIXED, PRESCRIBED = 0, 1, 2, 3
+MOTION_CODES = {"free": FREE, "fixed": FIXED, "prescribed": PRESCRIBED}
+
+
+@dataclass
+class Solids:
+    """Per-solid state (S solids: the walls first, then the bodies)."""
+
+    names: list[str]
+    kind: np.ndarray  # (S,) int8: WALL, FREE, FIXED, PRESCRIBED
+    center: np.ndarray  # (S, d) centroid (walls: 0)
+    angle: np.ndarray  # (S,)
+    velocity: np.ndarray  # (S, d) U
+    omega: np.ndarray  # (S,) Ω
+    accel: np.ndarray  # (S, d) A (latest)
+    alpha: np.ndarray  # (S,) dΩ/dt (latest)
+    mass: np.ndarray  # (S,)
+    inertia: np.ndarray  # (S,)
+    area: np.ndarray  # (S,) V̄ (2-D: area per unit depth)
+    radius: np.ndarray  # (S,) equivalent radius sqrt(area/π) used by contact
+    shapes: list = field(default_factory=list)  # Shape objects for bodies (None for walls)
+    prescribed: list = field(default_factory=list)  # (vel_fn list, omega_fn) or None
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def body_indices(self) -> np.ndarray:
+        return np.nonzero(self.kind != WALL)[0]
+
+    def free_indices(self) -> np.ndarray:
+        return np.nonzero(self.kind == FREE)[0]
+
+    def copy_state(self) -> dict:
+        return {
+            "center": self.center.copy(),
+            "angle": self.angle.copy(),
+            "velocity": self.velocity.copy(),
+            "omega": self.omega.copy(),
+            "accel": self.accel.copy(),
+            "alpha": self.alpha.copy(),
+        }
+
+    def set_state(self, st: dict) -> None:
+        for k, v in st.items():
+            getattr(self, k)[...] = v
+
+    def apply_prescribed(self, t: float) -> None:
+        """Velocity, rotation rate and their time derivatives of prescribed bodies at t."""
+        for s, pr in enumerate(self.prescribed):
+            if pr is None:
+                continue
+            vel_fns, om_fn = pr
+            eps = 1e-6 * max(abs(t), 1.0) if t > 0 else 1e-6
+            for a, f in enumerate(vel_fns):
+                self.velocity[s, a] = float(f(t=t))
+                self.accel[s, a] = (float(f(t=t + eps)) - float(f(t=max(t - eps, 0.0)))) / (
+                    eps + min(t, eps)
+                )
+            self.omega[s] = float(om_fn(t=t))
+            self.alpha[s] = (float(om_fn(t=t + eps)) - float(om_fn(t=max(t - eps, 0.0)))) / (
+                eps + min(t, eps)
+            )
+
+
+@njit(cache=True)
+def update_surface_kinematics(
+    lo,
+    hi,
+    solid,
+    body_x,
+    body_n,
+    kind,
+    center,
+    angle,
+    velocity,
+    omega,
+    accel,
+    alpha,
+    wall_velocity,
+    x,
+    normal,
+    v,
+    a,
+    move_positions,
+):
+    """World position/normal (if move_positions), velocity and acceleration of each solid
+    particle i in [lo, hi) from its solid's pose (2-D rigid motion)."""
+    for i in range(lo, hi):
+        s = solid[i]
+        if kind[s] == WALL:
+            v[i, 0] = wall_velocity[i, 0]
+            v[i, 1] = wall_velocity[i, 1]
+            a[i, 0] = 0.0
+            a[i, 1] = 0.0
+            continue
+        c = np.cos(angle[s])
+        sn = np.sin(angle[s])
+        rx = c * body_x[i, 0] - sn * body_x[i, 1]
+        ry = sn * body_x[i, 0] + c * body_x[i, 1]
+        if move_positions:
+            x[i, 0] = center[s, 0] + rx
+            x[i, 1] = center[s, 1] + ry
+            normal[i, 0] = c * body_n[i, 0] - sn * body_n[i, 1]
+            normal[i, 1] = sn * body_n[i, 0] + c * body_n[i, 1]
+        else:
+            rx = x[i, 0] - center[s, 0]
+            ry = x[i, 1] - center[s, 1]
+        om = omega[s]
+        v[i, 0] = velocity[s, 0] - om * ry
+        v[i, 1] = velocity[s, 1] + om * rx
+        a[i, 0] = accel[s, 0] - alpha[s] * ry - om * om * rx
+        a[i, 1] = accel[s, 1] + alpha[s] * rx - om * om * ry
+
+
+@njit(cache=True)
+def surface_traction_sums(
+    lo, hi, solid, x, center, normal, ds, p, p0, gradv, mu, nsolid, fp, fv, tp, tv
+):
+    """f = Σ_b (−(P_b − P0) n_b + τ_b·n_b) Δs_b and its torque about the centroid (METHOD §7),
+    pressure and viscous parts separately; τ = μ(∇V + ∇Vᵀ). Serial, hence deterministic."""
+    d = x.shape[1]
+    fp[:, :] = 0.0
+    fv[:, :] = 0.0
+    tp[:] = 0.0
+    tv[:] = 0.0
+    for i in range(lo, hi):
+        s = solid[i]
+        pr = -(p[i] - p0) * ds[i]
+        px = pr * normal[i, 0]
+        py = pr * normal[i, 1]
+        vx = 0.0
+        vy = 0.0
+        for b in range(d):
+            vx += mu * (gradv[i, 0, b] + gradv[i, b, 0]) * normal[i, b]
+            vy += mu * (gradv[i, 1, b] + gradv[i, b, 1]) * normal[i, b]
+        vx *= ds[i]
+        vy *= ds[i]
+        rx = x[i, 0] - center[s, 0]
+        ry = x[i, 1] - center[s, 1]
+        fp[s, 0] += px
+        fp[s, 1] += py
+        fv[s, 0] += vx
+        fv[s, 1] += vy
+        tp[s] += rx * py - ry * px
+        tv[s] += rx * vy - ry * vx
+
+
+@njit(cache=True, parallel=False)
+def ghost_pair_forces(
+    lo,
+    hi,
+    nf,
+    solid,
+    start,
+    nbr,
+    dx,
+    r,
+    dw,
+    vol,
+    rho,
+    p,
+    v,
+    mu,
+    h,
+    x,
+    center,
+    nsolid,
+    fp,
+    fv,
+    tp,
+    tv,
+):
+    """Force on each solid from its static ghosts (METHOD §6.2 baseline): minus the sum of the
+    symmetric SPH pressure and Morris viscous pair forces that the ghosts exert on fluid
+    particles, f_ig = −m_i m_g (P_i/ρ_i² + P_g/ρ_g²)∇_iW_ig + m_i m_g 2μ/(ρ_iρ_g)
+    W'_ig r/(r² + 0.01h²) (V_i − V_g). Serial, hence deterministic."""
+    d = dx.shape[1]
+    fp[:, :] = 0.0
+    fv[:, :] = 0.0
+    tp[:] = 0.0
+    tv[:] = 0.0
+    eta2 = 0.01 * h * h
+    for g in range(lo, hi):
+        s = solid[g]
+        mg = rho[g] * vol[g]
+        fgx = 0.0
+        fgy = 0.0
+        gvx = 0.0
+        gvy = 0.0
+        for p_ in range(start[g], start[g + 1]):
+            i = nbr[p_]
+            if i >= nf:
+                continue
+            mi = rho[i] * vol[i]
+            rr = r[p_]
+            # ∇_i W_ig = W' (r_i − r_g)/r = −W' dx/r (dx = r_g − r_i for this pair)
+            cp = -mi * mg * (p[i] / (rho[i] * rho[i]) + p[g] / (rho[g] * rho[g]))
+            gx = -dw[p_] * dx[p_, 0] / rr
+            gy = -dw[p_] * dx[p_, 1] / rr
+            fgx += cp * gx
+            fgy += cp * gy
+            cv = mi * mg * 2.0 * mu / (rho[i] * rho[g]) * dw[p_] * rr / (rr * rr + eta2)
+            gvx += cv * (v[i, 0] - v[g, 0])
+            gvy += cv * (v[i, 1] - v[g, 1])
+        # force on the solid = − force on the fluid
+        rx = x[g, 0] - center[s, 0]
+        ry = x[g, 1] - center[s, 1]
+        fp[s, 0] -= fgx
+        fp[s, 1] -= fgy
+        fv[s, 0] -= gvx
+        fv[s, 1] -= gvy
+        tp[s] -= rx * fgy - ry * fgx
+        tv[s] -= rx * gvy - ry * gvx
+    _ = d
+
+
+def contact_forces(
+    solids: Solids, surf_points: list, gap_fns: list, wall_gap, eps: float, stiffness: np.ndarray
+):
+    """Short-range repulsion between solids (METHOD §7, Glowinski-type law).
+
+    For a free body s and another solid q at gap g < ε (closest distance between the
+    surfaces), F = k_s (R_s + R_q + g) ((ε − g)/ε)² along the separation direction, with R the
+    equivalent radii (walls use the mirror image, R_q = R_s) — for disks this is exactly
+    F = k (r_s − r_q)((R_s + R_q + ε − d)/ε)². Returns (force (S, 2), torque (S,)).
+    ``surf_points[s]`` are the world surface points of body s, ``gap_fns[q](pts)`` the signed
+    distance to solid q, ``wall_gap(pts)`` → (distance, outward normal) for the walls.
+    """
+    S = solids.n
+    force = np.zeros((S, 2))
+    torque = np.zeros(S)
+    free = solids.free_indices()
+    bodies = solids.body_indices()
+    for s in free:
+        pts = surf_points[s]
+        if pts is None or len(pts) == 0:
+            continue
+        targets = [q for q in bodies if q != s]
+        for q in targets:
+            if solids.kind[q] == FREE and q < s:
+                continue  # each free pair once
+            g, normal, point = gap_fns[q](pts)
+            if g >= eps:
+                continue
+            mag = stiffness[s] * (solids.radius[s] + solids.radius[q] + g) * ((eps - g) / eps) ** 2
+            f = mag * normal  # pushes s away from q
+            force[s] += f
+            torque[s] += _cross(point - solids.center[s], f)
+            if solids.kind[q] == FREE:
+                force[q] -= f
+                torque[q] -= _cross(point - solids.center[q], f)
+        if wall_gap is not None:
+            g, normal, point = wall_gap(pts)
+            if g < eps:
+                mag = stiffness[s] * (2.0 * solids.radius[s] + g) * ((eps - g) / eps) ** 2
+                f = mag * normal
+                force[s] += f
+                torque[s] += _cross(point - solids.center[s], f)
+    return force, torque
+
+
+def _cross(r, f) -> float:
+    return float(r[0] * f[1] - r[1] * f[0])

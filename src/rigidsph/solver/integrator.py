@@ -1,0 +1,305 @@
+"""Two-stage predictor–corrector of METHOD §8 with the rates of §4–§7.
+
+One step: neighbour pairs and the correction tensors B, B̂ are built once at the positions
+r^n (the operator weights ω are frozen for the step); stage 1 evaluates the rates at step n
+and predicts V*, ρ* (and the bodies' U*, Ω*); stage 2 evaluates them again with the predicted
+state; the average gives V^(n+1), ρ^(n+1), then r^(n+1) = r^n + Δt V^(n+1); finally the fluid
+is shifted (Xu et al. 2009) with a Taylor correction of V and ρ.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import numpy as np
+from numba import njit, prange
+
+from ..numerics.consistent import FLAG_B, FLAG_BHAT, correction_kernel, gradient_kernel
+from ..numerics.neighbours import NeighbourSearch
+from ..numerics.tensors import symmetric_tables
+from ..physics import bodies as bd
+from . import kernels as K
+from .system import ParticleSystem
+
+
+@njit(cache=True, parallel=True)
+def _axpy_state(lo, hi, v0, rho0, dvdt, drhodt, dt, v, rho, momentum_hi):
+    """v = v0 + dt·dvdt for i < momentum_hi, ρ = ρ0 + dt·dρ/dt for i in [lo, hi)."""
+    d = v.shape[1]
+    for i in prange(lo, hi):
+        rho[i] = rho0[i] + dt * drhodt[i]
+        if i < momentum_hi:
+            for a in range(d):
+                v[i, a] = v0[i, a] + dt * dvdt[i, a]
+
+
+@njit(cache=True, parallel=True)
+def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box):
+    """Corrector: V^(n+1) = V^n + Δt (a* + a**)/2 (= (V* + V**)/2), ρ likewise; r += Δt V."""
+    d = v.shape[1]
+    for i in prange(nrho):
+        rho[i] = rho0[i] + 0.5 * dt * (dr1[i] + dr2[i])
+        if i < nf:
+            for a in range(d):
+                v[i, a] = v0[i, a] + 0.5 * dt * (dv1[i, a] + dv2[i, a])
+                xa = x[i, a] + dt * v[i, a]
+                if box[a] > 0.0:
+                    xa -= box[a] * np.floor(xa / box[a])
+                x[i, a] = xa
+
+
+@njit(cache=True, parallel=True)
+def _shift(nf, start, nbr, dx, r, h, coef, gradv, gradp, c2, x, v, rho, box, shift_out):
+    """Particle shifting (METHOD §8): δr_i = coef Σ_j (r̄_i²/r_ij²) e_ij, r̄_i the mean
+    neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²)."""
+    d = x.shape[1]
+    for i in prange(nf):
+        n = start[i + 1] - start[i]
+        if n == 0:
+            for a in range(d):
+                shift_out[i, a] = 0.0
+            continue
+        rbar = 0.0
+        for p_ in range(start[i], start[i + 1]):
+            rbar += r[p_]
+        rbar /= n
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for p_ in range(start[i], start[i + 1]):
+            rr = r[p_]
+            c = rbar * rbar / (rr * rr * rr)
+            s0 += c * dx[p_, 0]
+            if d > 1:
+                s1 += c * dx[p_, 1]
+            if d > 2:
+                s2 += c * dx[p_, 2]
+        sh = (s0 * coef, s1 * coef, s2 * coef)
+        for a in range(d):
+            shift_out[i, a] = sh[a]
+        # Taylor correction
+        drho = 0.0
+        for a in range(d):
+            drho += sh[a] * gradp[i, 0, a]
+        rho[i] += drho / c2
+        for q in range(d):
+            dv = 0.0
+            for a in range(d):
+                dv += sh[a] * gradv[i, q, a]
+            v[i, q] += dv
+        for a in range(d):
+            xa = x[i, a] + sh[a]
+            if box[a] > 0.0:
+                xa -= box[a] * np.floor(xa / box[a])
+            x[i, a] = xa
+
+
+class PhaseTimer:
+    """Accumulates wall time per phase of the step (reported in run.json)."""
+
+    def __init__(self):
+        self.t = defaultdict(float)
+
+    def add(self, name: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        self.t[name] += t1 - t0
+        return t1
+
+
+class Stepper:
+    """Advances a ParticleSystem by one predictor–corrector step (METHOD §8)."""
+
+    def __init__(self, system: ParticleSystem, contact=None):
+        self.sys = system
+        pr = system.params
+        n, d, S = system.n, pr.dim, system.solids.n
+        self.search = NeighbourSearch(d, pr.h, pr.box if np.any(pr.box > 0) else None)
+        self.tables = symmetric_tables(d)
+        self.B = np.empty((n, d, d))
+        self.Bhat = np.empty((n, d, d))
+        self.flag = np.zeros(n, dtype=np.int8)
+        self.gradv = np.zeros((n, d, d))
+        self.gradp = np.zeros((n, 1, d))
+        self.lapv = np.zeros((n, d))
+        self.dcomp = np.zeros(n)
+        self.v0 = np.empty((n, d))
+        self.rho0 = np.empty(n)
+        self.dv = [np.zeros((n, d)), np.zeros((n, d))]
+        self.drho = [np.zeros(n), np.zeros(n)]
+        self.p_out = np.empty(n)
+        self.rho_out = np.empty(n)
+        self.shift = np.zeros((n, d))
+        self.accel_extra = (pr.geff + pr.body_force).astype(np.float64)
+        self.box = np.zeros(3)
+        self.box[:d] = pr.box
+        self.fp = np.zeros((S, d))
+        self.fv = np.zeros((S, d))
+        self.tp = np.zeros(S)
+        self.tv = np.zeros(S)
+        self.fc = np.zeros((S, d))
+        self.tc = np.zeros(S)
+        self.contact = contact  # callable(system) -> (force (S,d), torque (S,)) or None
+        self.timer = PhaseTimer()
+        self.pairs_total = 0
+        self.singular_count = 0
+        self.nl = None
+
+    # ------------------------------------------------------------------ rates
+    def _rates(self, stage: int, dt: float, t: float) -> None:
+        s = self.sys
+        pr = s.params
+        nl = self.nl
+        nf, n = s.nf, s.n
+        args = (nl.start, nl.nbr, nl.dx, nl.r, nl.dw, s.vol)
+        tm = self.timer
+        t0 = time.perf_counter()
+        gradient_kernel(0, n, *args, self.B, s.v, self.gradv)
+        t0 = tm.add("grad_v", t0)
+        if pr.boundary == "single_layer" and n > nf:
+            K.wall_pressure_kernel(nf, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, s.rho,
+                                   s.p, s.normal, s.accel, pr.mu, pr.geff,
+                                   pr.wall_pressure_solid_neighbours, pr.rho0, pr.p0,
+                                   pr.c * pr.c, self.p_out, self.rho_out, self.lapv)
+            s.p[nf:] = self.p_out[nf:]
+            s.rho[nf:] = self.rho_out[nf:]
+            t0 = tm.add("wall_pressure", t0)
+        p2 = s.p.reshape(n, 1)
+        K.fluid_pass_kernel(0, nf, *args, self.B, self.Bhat, s.v, self.gradv, s.rho, s.p,
+                            self.gradp, self.lapv, self.dcomp)
+        if n > nf:
+            gradient_kernel(nf, n, *args, self.B, p2, self.gradp)
+        t0 = tm.add("pressure_viscous", t0)
+        dv, dr = self.dv[stage], self.drho[stage]
+        K.rates_kernel(0, nf, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
+                       self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity, True,
+                       dv, dr)
+        if pr.boundary == "static_ghost" and n > nf:
+            # ghost density evolves by the (modified) continuity equation, §6.2
+            if True:
+                K.fluid_pass_kernel(nf, n, *args, self.B, self.Bhat, s.v, self.gradv, s.rho,
+                                    s.p, self.gradp, self.lapv, self.dcomp)
+            K.rates_kernel(nf, n, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
+                           self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity,
+                           False, dv, dr)
+        t0 = tm.add("continuity", t0)
+        self._body_forces(t)
+        tm.add("bodies", t0)
+
+    def _body_forces(self, t: float) -> None:
+        s = self.sys
+        pr = s.params
+        sol = s.solids
+        nl = self.nl
+        if sol.n == 0:
+            return
+        if pr.boundary == "single_layer":
+            bd.surface_traction_sums(s.nf, s.n, s.solid, s.x, sol.center, s.normal, s.ds, s.p,
+                                     pr.p0, self.gradv, pr.mu, sol.n, self.fp, self.fv, self.tp,
+                                     self.tv)
+        else:
+            bd.ghost_pair_forces(s.nf, s.n, s.nf, s.solid, nl.start, nl.nbr, nl.dx, nl.r, nl.dw,
+                                 s.vol, s.rho, s.p, s.v, pr.mu, pr.h, s.x, sol.center, sol.n,
+                                 self.fp, self.fv, self.tp, self.tv)
+        if self.contact is not None:
+            fc, tc = self.contact(s)
+            self.fc[...] = fc
+            self.tc[...] = tc
+
+    def _body_accel(self) -> tuple[np.ndarray, np.ndarray]:
+        """A = (f + b + f_contact)/M, α = (m + m_contact)/I for free bodies (s14–s15)."""
+        s = self.sys
+        pr = s.params
+        sol = s.solids
+        A = np.zeros_like(sol.accel)
+        al = np.zeros_like(sol.alpha)
+        for k in sol.free_indices():
+            if pr.gravity_in_fluid:
+                b = sol.mass[k] * pr.gravity
+            else:
+                b = (sol.mass[k] - pr.rho0 * sol.area[k]) * pr.gravity
+            f = self.fp[k] + self.fv[k] + self.fc[k] + b
+            A[k] = f / sol.mass[k]
+            al[k] = (self.tp[k] + self.tv[k] + self.tc[k]) / sol.inertia[k]
+        return A, al
+
+    def _solid_kinematics(self, move: bool) -> None:
+        s = self.sys
+        sol = s.solids
+        if s.n == s.nf:
+            return
+        bd.update_surface_kinematics(s.nf, s.n, s.solid, s.body_x, s.body_n, sol.kind,
+                                     sol.center, sol.angle, sol.velocity, sol.omega, sol.accel,
+                                     sol.alpha, s.wall_v, s.x, s.normal, s.v, s.accel, move)
+
+    # ------------------------------------------------------------------- step
+    def step(self, dt: float, t: float) -> None:
+        s = self.sys
+        pr = s.params
+        sol = s.solids
+        nf, n = s.nf, s.n
+        tm = self.timer
+        t0 = time.perf_counter()
+        self.nl = nl = self.search.build(s.x)
+        self.pairs_total += nl.n_pairs
+        t0 = tm.add("neighbours", t0)
+        correction_kernel(0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, s.vol, *self.tables, True,
+                          self.B, self.Bhat, self.flag)
+        t0 = tm.add("correction", t0)
+        nrho = n if pr.boundary == "static_ghost" else nf
+        self.v0[:nf] = s.v[:nf]
+        self.rho0[:nrho] = s.rho[:nrho]
+        st0 = sol.copy_state()
+        free = sol.free_indices()
+        # ---- stage 1: rates at step n (solid accelerations a_b: latest known, §6.1)
+        sol.apply_prescribed(t)
+        self._solid_kinematics(False)
+        self._rates(0, dt, t)
+        A1, al1 = self._body_accel()
+        t0 = time.perf_counter()
+        _axpy_state(0, nrho, self.v0, self.rho0, self.dv[0], self.drho[0], dt, s.v, s.rho, nf)
+        s.eos(0, nrho)
+        sol.velocity[free] = st0["velocity"][free] + dt * A1[free]
+        sol.omega[free] = st0["omega"][free] + dt * al1[free]
+        sol.accel[free] = A1[free]
+        sol.alpha[free] = al1[free]
+        sol.apply_prescribed(t + dt)
+        self._solid_kinematics(False)
+        t0 = tm.add("update", t0)
+        # ---- stage 2: rates with the predicted state
+        self._rates(1, dt, t + dt)
+        A2, al2 = self._body_accel()
+        t0 = time.perf_counter()
+        _average_and_move(nf, nrho, self.v0, self.rho0, self.dv[0], self.dv[1], self.drho[0],
+                          self.drho[1], dt, s.v, s.rho, s.x, self.box)
+        sol.velocity[free] = st0["velocity"][free] + 0.5 * dt * (A1[free] + A2[free])
+        sol.omega[free] = st0["omega"][free] + 0.5 * dt * (al1[free] + al2[free])
+        sol.accel[free] = A2[free]
+        sol.alpha[free] = al2[free]
+        moving = np.nonzero(sol.kind != bd.WALL)[0]
+        if pr.boundary == "static_ghost":
+            pass
+        sol.apply_prescribed(t + dt)
+        for k in moving:
+            if sol.kind[k] == bd.FIXED:
+                continue
+            if sol.kind[k] == bd.PRESCRIBED:
+                # trapezoidal rule on the prescribed velocity
+                sol.center[k] = st0["center"][k] + 0.5 * dt * (st0["velocity"][k] + sol.velocity[k])
+                sol.angle[k] = st0["angle"][k] + 0.5 * dt * (st0["omega"][k] + sol.omega[k])
+            else:
+                sol.center[k] = st0["center"][k] + dt * sol.velocity[k]
+                sol.angle[k] = st0["angle"][k] + dt * sol.omega[k]
+        t0 = tm.add("update", t0)
+        if pr.shifting and pr.beta > 0.0:
+            vmax = float(np.sqrt((s.v[:nf] ** 2).sum(axis=1).max())) if nf else 0.0
+            coef = pr.beta * vmax * dt
+            if coef > 0.0:
+                _shift(nf, nl.start, nl.nbr, nl.dx, nl.r, pr.h, coef, self.gradv, self.gradp,
+                       pr.c * pr.c, s.x, s.v, s.rho, self.box, self.shift)
+            t0 = tm.add("shifting", t0)
+        s.eos(0, nrho)
+        s.vol[:nrho] = s.mass[:nrho] / s.rho[:nrho]
+        self._solid_kinematics(True)
+        self.singular_count = int(np.count_nonzero(self.flag & (FLAG_B | FLAG_BHAT)))
+        tm.add("update", t0)

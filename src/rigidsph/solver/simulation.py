@@ -1,0 +1,468 @@
+"""The simulation loop: time stepping, outputs, checkpoints, progress and diagnosis.
+
+``run_case(case, out_dir)`` runs a case from t = 0; ``resume_run(out_dir)`` continues one
+from its checkpoint and gives the same ``bodies.csv`` byte for byte as an uninterrupted run
+(all kernels are deterministic: every parallel loop writes only its own rows, every
+reduction is serial). Ctrl-C writes a checkpoint at the end of the current step and exits.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..io.checkpoint import load_checkpoint, save_checkpoint
+from ..io.errors import SimulationError
+from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
+from ..physics import bodies as bd
+from ..physics.shapes import to_body
+from .integrator import Stepper
+from .system import PARTICLE_ARRAYS, ParticleSystem, build_system
+from .timestep import stable_dt
+
+CHECKPOINT = "checkpoint.h5"
+DENSITY_BAND = 0.3  # |ρ/ρ0 − 1| above this is a blow-up, not weak compressibility
+
+
+class Interrupted(Exception):
+    """Raised after Ctrl-C once the checkpoint is written."""
+
+
+def _make_contact(system: ParticleSystem):
+    """Contact callable for the Stepper (METHOD §7), or None without free bodies."""
+    pr = system.params
+    sol = system.solids
+    if not pr.contact_enabled or len(sol.free_indices()) == 0:
+        return None
+    eps = pr.contact_eps
+    lower, upper = pr.lower, pr.upper
+    walls = []  # (axis, value, inward sign) for box sides that are walls
+    for a in range(pr.dim):
+        if pr.box[a] > 0:
+            continue
+        walls.append((a, lower[a], 1.0))
+        walls.append((a, upper[a], -1.0))
+    # wall-curve particles (solids that are walls but not box sides) for generic gaps
+    curve_pts = system.x[system.nf:][sol.kind[system.solid[system.nf:]] == bd.WALL]
+
+    def gap_fn(q):
+        shp = sol.shapes[q]
+
+        def fn(pts):
+            loc = to_body(pts, sol.center[q], sol.angle[q])
+            sd = shp.signed_distance(loc)
+            k = int(np.argmin(sd))
+            p = pts[k]
+            e = 1e-3 * pr.dx
+            grad = np.array([
+                (shp.signed_distance(to_body(p[None] + [e, 0], sol.center[q], sol.angle[q]))[0]
+                 - shp.signed_distance(to_body(p[None] - [e, 0], sol.center[q], sol.angle[q]))[0]),
+                (shp.signed_distance(to_body(p[None] + [0, e], sol.center[q], sol.angle[q]))[0]
+                 - shp.signed_distance(to_body(p[None] - [0, e], sol.center[q], sol.angle[q]))[0]),
+            ])
+            nrm = grad / max(np.linalg.norm(grad), 1e-300)
+            return float(sd[k]), nrm, p
+
+        return fn
+
+    def wall_gap(pts):
+        best = (np.inf, np.zeros(2), pts[0])
+        for a, val, sgn in walls:
+            dist = sgn * (pts[:, a] - val)
+            k = int(np.argmin(dist))
+            if dist[k] < best[0]:
+                nrm = np.zeros(2)
+                nrm[a] = sgn
+                best = (float(dist[k]), nrm, pts[k])
+        if len(curve_pts):
+            # resolution-limited gap to curve walls: nearest curve particle
+            d2 = ((pts[:, None, :] - curve_pts[None, :, :]) ** 2).sum(-1)
+            k = np.unravel_index(int(np.argmin(d2)), d2.shape)
+            dist = float(np.sqrt(d2[k]))
+            if dist < best[0]:
+                nrm = (pts[k[0]] - curve_pts[k[1]]) / max(dist, 1e-300)
+                best = (dist, nrm, pts[k[0]])
+        return best
+
+    gaps = [gap_fn(q) if sol.shapes[q] is not None else None for q in range(sol.n)]
+    surf = system.solid
+
+    def contact(system):
+        pts = [None] * sol.n
+        for s in sol.free_indices():
+            pts[s] = system.x[system.nf:][surf[system.nf:] == s]
+            if pr.boundary == "static_ghost" or len(pts[s]) == 0:
+                shp = sol.shapes[s]
+                loc = shp.boundary_polygon(max(16, int(2 * np.pi * sol.radius[s] / pr.dx)))
+                ca, sa = math.cos(sol.angle[s]), math.sin(sol.angle[s])
+                pts[s] = sol.center[s] + loc @ np.array([[ca, sa], [-sa, ca]])
+        return bd.contact_forces(sol, pts, gaps, wall_gap if walls or len(curve_pts) else None,
+                                 eps, system.contact_k)
+
+    return contact
+
+
+class Simulation:
+    """A running case: the particle system, the stepper, time, outputs and checkpoints."""
+
+    def __init__(self, resolved: dict, out_dir: Path | None = None):
+        self.case = resolved
+        self.system = build_system(resolved)
+        self.stepper = Stepper(self.system, _make_contact(self.system))
+        self.t = 0.0
+        self.step_count = 0
+        out = resolved["output"]
+        self.t_end = float(resolved["time"]["end"])
+        self.out_interval = float(out["interval"])
+        self.snap_interval = float(out["snapshot_interval"])
+        self.ckpt_interval = float(out["checkpoint_interval"])
+        self.next_out = 0.0
+        self.next_snap = 0.0
+        self.next_ckpt = self.ckpt_interval
+        self.snap_index = 0
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.wall_time = 0.0
+        self.particle_steps = 0
+        self.dt_min = math.inf
+        self.dt_max = 0.0
+        self._stop = False
+        sol = self.system.solids
+        self.body_ids = [int(k) for k in sol.body_indices()]
+
+    # ------------------------------------------------------------- time step
+    def dt(self) -> float:
+        s = self.system
+        pr = s.params
+        if pr.dt_fixed > 0:
+            return pr.dt_fixed
+        vmax = float(np.sqrt((s.v**2).sum(axis=1).max())) if s.n else 0.0
+        dt = stable_dt(pr.dx, pr.c, vmax, pr.nu, pr.cfl)
+        # force criterion 0.25 √(h/|a|) for the fluid (Monaghan)
+        amax = float(np.sqrt((self.stepper.dv[1][: s.nf] ** 2).sum(axis=1).max())) if s.nf else 0
+        if amax > 0:
+            dt = min(dt, 0.25 * math.sqrt(pr.h / amax))
+        return dt
+
+    # ----------------------------------------------------------------- checks
+    def check(self) -> None:
+        """Stop with a diagnosis on NaN/inf, escaped particles, penetration or bad density."""
+        s = self.system
+        pr = s.params
+        nf = s.nf
+        bad = ~np.isfinite(s.v[:nf]).all(axis=1) | ~np.isfinite(s.rho[:nf])
+        bad |= ~np.isfinite(s.x[:nf]).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise SimulationError(self._where("non-finite velocity or density", i))
+        dev = np.abs(s.rho[:nf] / pr.rho0 - 1.0)
+        i = int(np.argmax(dev))
+        if dev[i] > DENSITY_BAND:
+            raise SimulationError(self._where(
+                f"density {s.rho[i]:.6g} kg/m³ is {100 * dev[i]:.0f} % away from ρ0 = "
+                f"{pr.rho0:g} (band ±{100 * DENSITY_BAND:.0f} %): the sound speed is too low "
+                "for the flow or the time step too large", i))
+        tol = 0.5 * pr.h
+        for a in range(pr.dim):
+            if pr.box[a] > 0:
+                continue
+            out = (s.x[:nf, a] < pr.lower[a] - tol) | (s.x[:nf, a] > pr.upper[a] + tol)
+            if out.any():
+                i = int(np.argmax(out))
+                raise SimulationError(self._where("a fluid particle left the domain", i))
+        sol = s.solids
+        if self.step_count % 10 == 0:
+            for k in sol.body_indices():
+                shp = sol.shapes[k]
+                near = np.nonzero(((s.x[:nf] - sol.center[k]) ** 2).sum(1)
+                                  < (shp.bounding_radius + pr.h) ** 2)[0]
+                if near.size == 0:
+                    continue
+                sd = shp.signed_distance(to_body(s.x[near], sol.center[k], sol.angle[k]))
+                j = int(np.argmin(sd))
+                if sd[j] < -0.5 * pr.dx:
+                    raise SimulationError(self._where(
+                        f"a fluid particle is {-sd[j]:.3g} m inside body '{sol.names[k]}'",
+                        int(near[j])))
+
+    def _where(self, what: str, i: int) -> str:
+        s = self.system
+        pos = ", ".join(f"{v:.6g}" for v in s.x[i])
+        vel = ", ".join(f"{v:.3g}" for v in s.v[i])
+        return (f"unstable at t = {self.t:.6g} s (step {self.step_count}): {what} — particle "
+                f"{i} at ({pos}) m with velocity ({vel}) m/s, density {s.rho[i]:.6g} kg/m³. "
+                "The last good state is in the latest checkpoint.")
+
+    # ---------------------------------------------------------------- outputs
+    def body_rows(self) -> np.ndarray:
+        sol = self.system.solids
+        st = self.stepper
+        rows = []
+        for k in self.body_ids:
+            f = st.fp[k] + st.fv[k]
+            rows.append([sol.center[k, 0], sol.center[k, 1], sol.angle[k], sol.velocity[k, 0],
+                         sol.velocity[k, 1], sol.omega[k], f[0], f[1], st.tp[k] + st.tv[k],
+                         st.fp[k, 0], st.fp[k, 1], st.fv[k, 0], st.fv[k, 1], st.tp[k],
+                         st.tv[k]])
+        return np.array(rows, dtype=np.float64).reshape(len(self.body_ids), 15)
+
+    def snapshot_fields(self) -> dict:
+        s = self.system
+        return {"velocity": s.v, "pressure": s.p, "density": s.rho,
+                "solid": s.solid.astype(np.float64), "speed": np.sqrt((s.v**2).sum(1))}
+
+    def state_arrays(self) -> dict:
+        s = self.system
+        arr = {f"p_{k}": v for k, v in s.arrays().items()}
+        sol = s.solids
+        for k, v in sol.copy_state().items():
+            arr[f"s_{k}"] = v
+        st = self.stepper
+        for k in ("fp", "fv", "tp", "tv", "fc", "tc"):
+            arr[f"f_{k}"] = getattr(st, k)
+        arr["f_dv1"] = st.dv[1]
+        return arr
+
+    def meta(self, rows_written: int) -> dict:
+        return {"t": self.t, "step": self.step_count, "next_out": self.next_out,
+                "next_snap": self.next_snap, "next_ckpt": self.next_ckpt,
+                "snap_index": self.snap_index, "bodies_rows": rows_written,
+                "wall_time": self.wall_time, "particle_steps": self.particle_steps,
+                "dt_min": self.dt_min, "dt_max": self.dt_max, "case": self.case,
+                "version": __version__}
+
+    def restore(self, arrays: dict, meta: dict) -> None:
+        s = self.system
+        for k in PARTICLE_ARRAYS:
+            getattr(s, k)[...] = arrays[f"p_{k}"]
+        s.solids.set_state({k[2:]: v for k, v in arrays.items() if k.startswith("s_")})
+        st = self.stepper
+        for k in ("fp", "fv", "tp", "tv", "fc", "tc"):
+            getattr(st, k)[...] = arrays[f"f_{k}"]
+        st.dv[1][...] = arrays["f_dv1"]
+        for k in ("t", "next_out", "next_snap", "next_ckpt", "wall_time", "dt_min", "dt_max"):
+            setattr(self, k, float(meta[k]))
+        self.step_count = int(meta["step"])
+        self.snap_index = int(meta["snap_index"])
+        self.particle_steps = int(meta["particle_steps"])
+
+    # ------------------------------------------------------------------- loop
+    def run(self, quiet: bool = False, resume_meta: dict | None = None,
+            stop_after_steps: int | None = None) -> dict:
+        out = self.out_dir
+        out.mkdir(parents=True, exist_ok=True)
+        dim = self.system.params.dim
+        names = [self.system.solids.names[k] for k in self.body_ids]
+        if resume_meta is None:
+            csv = BodiesCSV(out / "bodies.csv", dim, names)
+        else:
+            csv = BodiesCSV(out / "bodies.csv", dim, names, resume=True)
+            csv.truncate(int(resume_meta["bodies_rows"]))
+        snaps = SnapshotWriter(out, dim) if self.snap_interval > 0 else None
+        if snaps is not None and resume_meta is not None:
+            snaps.truncate(self.snap_index)
+        ckpt = out / CHECKPOINT
+        bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            bar = tqdm(total=self.t_end, initial=self.t, unit="s", unit_scale=False,
+                       bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s sim "
+                                  "[{elapsed}<{remaining}{postfix}]")
+        old = signal.getsignal(signal.SIGINT)
+
+        def on_sigint(signum, frame):
+            self._stop = True
+
+        try:
+            signal.signal(signal.SIGINT, on_sigint)
+        except ValueError:  # not in the main thread
+            old = None
+        n = self.system.n
+        eps_t = 1e-9 * max(self.out_interval, 1e-30)
+        steps_here = 0
+        t_wall0 = time.perf_counter()
+        last_bar = t_wall0
+        try:
+            if resume_meta is None:
+                self._outputs(csv, snaps, eps_t, force_row=True)
+            while self.t < self.t_end - 1e-12 * self.t_end:
+                dt = min(self.dt(), self.t_end - self.t)
+                if dt <= 0 or not math.isfinite(dt):
+                    raise SimulationError(f"time step became {dt} at t = {self.t}")
+                if (self.step_count % self.system.params.resort_interval) == 0:
+                    self.system.resort()
+                w0 = time.perf_counter()
+                self.stepper.step(dt, self.t)
+                self.t += dt
+                self.step_count += 1
+                steps_here += 1
+                self.particle_steps += n
+                self.dt_min = min(self.dt_min, dt)
+                self.dt_max = max(self.dt_max, dt)
+                self.check()
+                t0 = time.perf_counter()
+                self.wall_time += t0 - w0
+                self._outputs(csv, snaps, eps_t)
+                if self.t >= self.next_ckpt - eps_t:
+                    self.next_ckpt += self.ckpt_interval
+                    save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
+                self.stepper.timer.add("output", t0)
+                if bar is not None and (time.perf_counter() - last_bar > 0.5):
+                    last_bar = time.perf_counter()
+                    bar.n = self.t
+                    bar.set_postfix_str(
+                        f"step {self.step_count}, dt {dt:.3g} s, "
+                        f"{self.particle_steps / max(self.wall_time, 1e-9):.3g} particle-steps/s",
+                        refresh=True)
+                if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
+                    save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
+                    raise Interrupted
+            save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
+        finally:
+            if bar is not None:
+                bar.n = self.t
+                bar.close()
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+            csv.flush()
+            self._write_run_json(time.perf_counter() - t_wall0)
+        return self.summary()
+
+    def _outputs(self, csv, snaps, eps_t, force_row=False) -> None:
+        if force_row or self.t >= self.next_out - eps_t:
+            csv.append(self.t, self.body_rows())
+            while self.next_out <= self.t + eps_t:
+                self.next_out += self.out_interval
+        if snaps is not None and (force_row or self.t >= self.next_snap - eps_t):
+            snaps.write(self.snap_index, self.t, self.system.x, self.snapshot_fields())
+            self.snap_index += 1
+            while self.next_snap <= self.t + eps_t:
+                self.next_snap += self.snap_interval
+
+    def summary(self) -> dict:
+        st = self.stepper
+        wt = max(self.wall_time, 1e-12)
+        return {
+            "time": self.t,
+            "steps": self.step_count,
+            "particles": self.system.n,
+            "fluid_particles": self.system.nf,
+            "wall_time_s": self.wall_time,
+            "particle_steps_per_second": self.particle_steps / wt,
+            "pair_interactions_per_second": st.pairs_total * 9 / wt,
+            "phase_seconds": dict(st.timer.t),
+            "dt_min": self.dt_min if self.step_count else None,
+            "dt_max": self.dt_max if self.step_count else None,
+        }
+
+    def _write_run_json(self, session_wall: float) -> None:
+        import numba
+
+        info = {
+            "version": __version__,
+            "case": self.case,
+            "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                        "cpu_count": os.cpu_count(), "python": platform.python_version()},
+            "threads": numba.get_num_threads(),
+            "session_wall_time_s": session_wall,
+            **self.summary(),
+        }
+        write_run_json(self.out_dir / "run.json", info)
+
+
+def run_case(case, out_dir, threads: int | None = None, quiet: bool = False,
+             stop_after_steps: int | None = None) -> dict:
+    """Run a Case from t = 0 into ``out_dir``; returns the run summary (also in run.json)."""
+    _threads(threads)
+    out_dir = Path(out_dir)
+    sim = Simulation(case.resolved, out_dir)
+    try:
+        info = sim.run(quiet=quiet, stop_after_steps=stop_after_steps)
+    except Interrupted:
+        if not quiet:
+            print(f"interrupted at t = {sim.t:.6g} s; checkpoint written — continue with "
+                  f"`rigidsph resume {out_dir}`")
+        raise
+    _report(sim, info, quiet)
+    if case.resolved["output"].get("plot", True):
+        _plots(out_dir, quiet)
+    return info
+
+
+def resume_run(out_dir, threads: int | None = None, quiet: bool = False,
+               overrides: dict | None = None, stop_after_steps: int | None = None) -> dict:
+    """Continue the run in ``out_dir`` from its checkpoint (optionally with a new time.end)."""
+    from ..io.case import Case
+
+    _threads(threads)
+    out_dir = Path(out_dir)
+    ck = out_dir / CHECKPOINT
+    if not ck.exists():
+        raise SimulationError(f"no checkpoint in {out_dir} ({CHECKPOINT} missing): nothing to "
+                              "resume")
+    arrays, meta = load_checkpoint(ck)
+    resolved = meta["case"]
+    if overrides:
+        allowed = {"time.end"}
+        bad = set(overrides) - allowed
+        if bad:
+            from ..io.errors import CaseError
+
+            raise CaseError(f"resume can only change {sorted(allowed)}, not {sorted(bad)}")
+        resolved = Case.from_dict(resolved, name=resolved["case"]["name"]).with_overrides(
+            overrides).resolved
+    sim = Simulation(resolved, out_dir)
+    sim.restore(arrays, meta)
+    info = sim.run(quiet=quiet, resume_meta=meta, stop_after_steps=stop_after_steps)
+    _report(sim, info, quiet)
+    if resolved["output"].get("plot", True):
+        _plots(out_dir, quiet)
+    return info
+
+
+def _threads(threads):
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(int(threads))
+
+
+def _report(sim: Simulation, info: dict, quiet: bool) -> None:
+    if quiet:
+        return
+    ph = info["phase_seconds"]
+    tot = sum(ph.values()) or 1.0
+    print(f"done: t = {info['time']:.6g} s in {info['steps']} steps, {info['particles']} "
+          f"particles, wall {info['wall_time_s']:.1f} s, "
+          f"{info['particle_steps_per_second']:.3g} particle-steps/s")
+    print("  time per phase: " + ", ".join(f"{k} {100 * v / tot:.0f} %" for k, v in
+                                           sorted(ph.items(), key=lambda kv: -kv[1])))
+
+
+def _plots(out_dir: Path, quiet: bool) -> None:
+    try:
+        from ..io.plots import plot_run
+
+        files = plot_run(out_dir)
+        if not quiet and files:
+            print("  plots: " + ", ".join(str(f) for f in files))
+    except Exception as exc:  # plotting must never lose a finished run
+        print(f"warning: plotting failed: {exc}")
+
+
+def load_history(out_dir) -> dict:
+    """Body histories of a finished run: {body name: {column: array}}."""
+    from ..io.output import read_bodies_csv
+
+    return read_bodies_csv(Path(out_dir) / "bodies.csv")
+
+
+__all__ = ["Simulation", "run_case", "resume_run", "load_history", "Interrupted", "json"]

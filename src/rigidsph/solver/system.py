@@ -1,0 +1,267 @@
+"""The particle system: structure-of-arrays state built from a resolved case (METHOD §1).
+
+Particles are stored as [fluid | solid]: ``nf`` fluid particles first, then the particles of
+the solids — ONE surface layer per solid for the single-layer method (§6.1), or the static
+ghost layers for the baseline (§6.2). Arrays are (N, d) or (N,), float64, dimension-generic;
+rigid-body rotation is 2-D for now.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..io.expressions import compile_expression
+from ..numerics.neighbours import cell_sort_order
+from ..physics import bodies as bd
+from ..physics.geometry import build_particles
+from ..physics.shapes import make_shape, rotate, to_body
+from ..physics.walls import arc_wall, box_walls, polyline_wall
+
+# per-particle arrays that are permuted together when particles are re-sorted by cell
+PARTICLE_ARRAYS = ("x", "v", "rho", "p", "mass", "vol", "solid", "normal", "ds", "body_x",
+                   "body_n", "wall_v", "accel")
+
+
+@dataclass
+class Params:
+    """Physical and numerical constants of a run (all SI)."""
+
+    dim: int
+    dx: float
+    h: float
+    rho0: float
+    mu: float
+    c: float
+    p0: float
+    gravity: np.ndarray
+    gravity_in_fluid: bool
+    body_force: np.ndarray
+    boundary: str
+    modified_continuity: bool
+    shifting: bool
+    beta: float
+    cfl: float
+    dt_fixed: float
+    resort_interval: int
+    box: np.ndarray  # periodic lengths (0 = not periodic), length dim
+    lower: np.ndarray
+    upper: np.ndarray
+    contact_enabled: bool
+    contact_eps: float
+    contact_k: float
+    wall_pressure_solid_neighbours: bool = True
+
+    @property
+    def nu(self) -> float:
+        return self.mu / self.rho0
+
+    @property
+    def geff(self) -> np.ndarray:
+        """Gravity in the fluid equations: g when it acts on the fluid, else 0 (§4)."""
+        return self.gravity if self.gravity_in_fluid else np.zeros(self.dim)
+
+
+class ParticleSystem:
+    """All particle arrays plus the solids table."""
+
+    def __init__(self, params: Params, nf: int, arrays: dict, solids: bd.Solids):
+        self.params = params
+        self.nf = nf
+        for k in PARTICLE_ARRAYS:
+            setattr(self, k, np.ascontiguousarray(arrays[k]))
+        self.solids = solids
+        self.n = self.x.shape[0]
+
+    # ----------------------------------------------------------------- ordering
+    def resort(self) -> None:
+        """Reorder fluid and solid particles by cell (each group kept contiguous)."""
+        h = self.params.h
+        box = self.params.box
+        nf = self.nf
+        perm = np.empty(self.n, dtype=np.int64)
+        perm[:nf] = cell_sort_order(self.x[:nf], h, box)
+        if self.n > nf:
+            perm[nf:] = nf + cell_sort_order(self.x[nf:], h, box)
+        for k in PARTICLE_ARRAYS:
+            a = getattr(self, k)
+            a[...] = a[perm]
+
+    def arrays(self) -> dict:
+        return {k: getattr(self, k) for k in PARTICLE_ARRAYS}
+
+    def eos(self, lo: int, hi: int) -> None:
+        """P = P0 + c² (ρ − ρ0) (s4)."""
+        pr = self.params
+        self.p[lo:hi] = pr.p0 + pr.c * pr.c * (self.rho[lo:hi] - pr.rho0)
+
+
+def _params_from_case(r: dict) -> Params:
+    dim = int(r["case"]["dimension"])
+    dx = float(r["resolution"]["dx"])
+    lower = np.asarray(r["domain"]["lower"], float)
+    upper = np.asarray(r["domain"]["upper"], float)
+    periodic = np.asarray(r["domain"]["periodic"], bool)
+    box = np.where(periodic, upper - lower, 0.0)
+    num = r["numerics"]
+    fl = r["fluid"]
+    con = r.get("contact", {})
+    return Params(
+        dim=dim,
+        dx=dx,
+        h=float(r["resolution"]["h_factor"]) * dx,
+        rho0=float(fl["density"]),
+        mu=float(fl["viscosity"]),
+        c=float(fl["sound_speed"]),
+        p0=float(fl["background_pressure"]),
+        gravity=np.asarray(r["gravity"]["acceleration"], float),
+        gravity_in_fluid=bool(r["gravity"]["in_fluid"]),
+        body_force=np.asarray(fl["body_force"], float),
+        boundary=str(num["boundary"]),
+        modified_continuity=bool(num["modified_continuity"]),
+        shifting=bool(num["shifting"]),
+        beta=float(num["shifting_beta"]),
+        cfl=float(r["time"]["cfl"]),
+        dt_fixed=float(r["time"]["dt"]),
+        resort_interval=int(num["resort_interval"]),
+        box=box,
+        lower=lower,
+        upper=upper,
+        contact_enabled=bool(con.get("enabled", True)),
+        contact_eps=float(con.get("range", 1.0)) * dx,
+        contact_k=float(con.get("stiffness", 0.0)),
+        wall_pressure_solid_neighbours=bool(num.get("wall_pressure_solid_neighbours", True)),
+    )
+
+
+def build_system(r: dict) -> ParticleSystem:
+    """Lay out particles and solids for the resolved case dict ``r`` (Case.resolved)."""
+    pr = _params_from_case(r)
+    dim, dx = pr.dim, pr.dx
+    dom = r["domain"]
+    ghost = pr.boundary == "static_ghost"
+    layers = int(r["numerics"]["ghost_layers"]) if ghost else None
+
+    # ---- walls: the box sides, then extra curves
+    walls = []
+    wall_names = []
+    sides = list(dom.get("walls", []))
+    if sides:
+        wall_velocity = {k: list(v) for k, v in (dom.get("wall_velocity") or {}).items()}
+        walls.append(box_walls(pr.lower, pr.upper, sides, dx, velocities=wall_velocity))
+        wall_names.append("walls")
+    for k, cv in enumerate(r.get("curves", []) or []):
+        vel = tuple(cv.get("velocity", [0.0] * dim))
+        if cv["type"] == "polyline":
+            walls.append(polyline_wall(cv["points"], dx, fluid_side=cv.get("fluid_side", "left"),
+                                       closed=bool(cv.get("closed", False)), velocity=vel))
+        else:
+            walls.append(arc_wall(cv["center"], cv["radius"], cv["start_angle"],
+                                  cv["end_angle"], dx,
+                                  fluid_side=cv.get("fluid_side", "inside"), velocity=vel))
+        wall_names.append(f"curve{k}")
+
+    # ---- bodies
+    body_specs = list(r.get("bodies", []) or [])
+    shapes = [make_shape(b) for b in body_specs]
+    placed = [(s, np.asarray(b["center"], float), float(b.get("angle", 0.0)))
+              for s, b in zip(shapes, body_specs, strict=True)]
+
+    lay = build_particles(pr.lower, pr.upper, list(dom["periodic"]), dx, walls, placed,
+                          float(r["numerics"]["jitter"]), int(r["numerics"]["seed"]), layers)
+
+    nw = len(walls)
+    S = nw + len(body_specs)
+    names = wall_names + [b["name"] for b in body_specs]
+    kind = np.zeros(S, dtype=np.int8)
+    center = np.zeros((S, dim))
+    angle = np.zeros(S)
+    velocity = np.zeros((S, dim))
+    omega = np.zeros(S)
+    mass = np.zeros(S)
+    inertia = np.zeros(S)
+    area = np.zeros(S)
+    radius = np.zeros(S)
+    prescribed: list = [None] * S
+    shape_list: list = [None] * S
+    for k, (b, shp) in enumerate(zip(body_specs, shapes, strict=True)):
+        s = nw + k
+        kind[s] = bd.MOTION_CODES[b.get("motion", "free")]
+        center[s] = b["center"]
+        angle[s] = float(b.get("angle", 0.0))
+        rho_s = float(b.get("density") or pr.rho0)
+        area[s] = shp.area
+        mass[s] = rho_s * shp.area
+        inertia[s] = rho_s * shp.polar_moment
+        radius[s] = float(np.sqrt(shp.area / np.pi))
+        shape_list[s] = shp
+        if kind[s] == bd.FREE:
+            velocity[s] = b.get("velocity", [0.0] * dim)
+            omega[s] = float(b.get("angular_velocity", 0.0))
+        elif kind[s] == bd.PRESCRIBED:
+            fns = [compile_expression(e, f"bodies.{b['name']}.prescribed_velocity", ("t",))
+                   for e in b["prescribed_velocity"]]
+            om = compile_expression(b.get("prescribed_angular_velocity", "0"),
+                                    f"bodies.{b['name']}.prescribed_angular_velocity", ("t",))
+            prescribed[s] = (fns, om)
+    solids = bd.Solids(names, kind, center, angle, velocity, omega, np.zeros((S, dim)),
+                       np.zeros(S), mass, inertia, area, radius, shape_list, prescribed)
+
+    # ---- particle arrays
+    nf = lay.fluid_x.shape[0]
+    if ghost:
+        sx, svol, sv, ssol = lay.ghost_x, lay.ghost_volume, lay.ghost_velocity, lay.ghost_solid
+        sn = np.zeros_like(sx)
+        sds = np.zeros(sx.shape[0])
+    else:
+        sx, sv, ssol = lay.surf_x, lay.surf_velocity, lay.surf_solid
+        sn, sds = lay.surf_normal, lay.surf_ds
+        svol = np.full(sx.shape[0], dx**dim)  # quadrature weight of a surface particle
+    ns = sx.shape[0]
+    n = nf + ns
+    x = np.vstack([lay.fluid_x, sx]) if ns else lay.fluid_x.copy()
+    solid = np.concatenate([np.full(nf, -1, np.int32), np.asarray(ssol, np.int32)])
+    normal = np.vstack([np.zeros((nf, dim)), sn]) if ns else np.zeros((nf, dim))
+    ds = np.concatenate([np.zeros(nf), sds])
+    wall_v = np.vstack([np.zeros((nf, dim)), sv]) if ns else np.zeros((nf, dim))
+    vol = np.concatenate([np.full(nf, dx**dim), svol])
+    body_x = np.zeros((n, dim))
+    body_n = np.zeros((n, dim))
+    for s in range(nw, S):
+        m = solid == s
+        body_x[m] = to_body(x[m], center[s], angle[s])
+        body_n[m] = rotate(normal[m], -angle[s])
+
+    # ---- initial fields
+    v = np.zeros((n, dim))
+    fl = r["fluid"]
+    coords = {"x": x[:nf, 0], "y": x[:nf, 1] if dim > 1 else 0.0,
+              "z": x[:nf, 2] if dim > 2 else 0.0}
+    for a, e in enumerate(fl["initial_velocity"]):
+        f = compile_expression(e, f"fluid.initial_velocity[{a}]", ("x", "y", "z", "t"))
+        v[:nf, a] = f(**coords, t=0.0)
+    p_init = np.full(n, pr.p0)
+    f = compile_expression(fl["initial_pressure"], "fluid.initial_pressure", ("x", "y", "z", "t"))
+    p_init[:nf] += f(**coords, t=0.0)
+    if pr.gravity_in_fluid:
+        # hydrostatic start consistent with the equation of state: dP/dz = ρ(P) g with
+        # ρ = ρ0 + (P − P0)/c² gives P − P0 = ρ0 c² (exp(g·(x − x_top)/c²) − 1), x_top the
+        # domain side opposite to g (P = P0 there)
+        ref = np.where(pr.gravity < 0, pr.upper, pr.lower)
+        c2 = pr.c * pr.c
+        p_init += pr.rho0 * c2 * np.expm1(((x - ref) @ pr.gravity) / c2)
+    rho = pr.rho0 + (p_init - pr.p0) / pr.c**2
+    mass = rho * vol
+    arrays = dict(x=x, v=v, rho=rho, p=p_init, mass=mass, vol=vol, solid=solid, normal=normal,
+                  ds=ds, body_x=body_x, body_n=body_n, wall_v=wall_v, accel=np.zeros((n, dim)))
+    system = ParticleSystem(pr, nf, arrays, solids)
+    if pr.contact_enabled and pr.contact_k <= 0.0:
+        # automatic stiffness: buoyant weight / ε (METHOD §7)
+        gmag = float(np.linalg.norm(pr.gravity))
+        system.contact_k = np.where(
+            kind == bd.FREE, np.abs(mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
+    else:
+        system.contact_k = np.full(S, pr.contact_k)
+    system.resort()
+    return system
