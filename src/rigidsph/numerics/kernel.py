@@ -21,7 +21,9 @@ def sigma(h, dim):
         return 7.0 / (math.pi * h * h)
     elif dim == 3:
         return 21.0 / (2.0 * math.pi * h * h * h)
-    return 5.0 / (4.0 * h)  # 1-D Wendland C2 (used only in tests of the 1-D limit)
+    # 1-D: ∫_{-h}^{h} (1 − q)^4 (1 + 4q) dr = 2h/3, so σ = 3/(2h). (5/(4h) is the constant of
+    # the 1-D Wendland function (1 − q)^3 (1 + 3q), not of this polynomial.)
+    return 3.0 / (2.0 * h)
 
 
 @njit(cache=True, inline="always")

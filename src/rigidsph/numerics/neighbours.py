@@ -108,12 +108,17 @@ def _counting_sort(cell, ncells, cell_start, order):
 
 @njit(cache=True, inline="always")
 def _axis_range(n, sub):
-    """Distinct neighbour-cell offsets [a, b) along one axis (no cell visited twice)."""
-    if n >= 2 * sub + 1:
-        return -sub, sub + 1
-    elif n == 2:
-        return 0, 2
-    return 0, 1
+    """Neighbour-cell offsets [a, b) along one axis.
+
+    Always the full ±sub stencil: cells outside a non-periodic axis are skipped by `_wrap`,
+    and on a short periodic axis (n < 2·sub + 1) a cell met twice is met with two different
+    image shifts, of which at most one can lie within h because the length exceeds 2h.
+    (Trimming the stencil to distinct cells missed pairs: on non-periodic axes with 2–4
+    cells, and the wrapped image on periodic axes with 2 cells.)
+    """
+    if n == 1:
+        return 0, 1
+    return -sub, sub + 1
 
 
 @njit(cache=True, inline="always")
@@ -271,7 +276,7 @@ class NeighbourSearch:
                    False, start, dummy_i, dummy_f, dummy_1, dummy_1)
         np.cumsum(start, out=start)
         npairs = int(start[-1])
-        if npairs > self._cap:
+        if npairs > self._cap or self._cap == 0:  # also allocate when there are no pairs
             cap = int(npairs * 1.2) + 16
             self._nbr = np.empty(cap, dtype=np.int32)
             self._dx = np.empty((cap, self.dim))

@@ -260,7 +260,7 @@ def build_system(r: dict) -> ParticleSystem:
         # automatic stiffness: buoyant weight / ε (METHOD §7)
         gmag = float(np.linalg.norm(pr.gravity))
         system.contact_k = np.where(
-            kind == bd.FREE, np.abs(mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
+            kind == bd.FREE, np.abs(solids.mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
     else:
         system.contact_k = np.full(S, pr.contact_k)
     system.resort()

@@ -1,0 +1,439 @@
+"""Command line ``rigidsph``.
+
+::
+
+    rigidsph run CASE [--out DIR] [--set KEY=VALUE ...] [--threads N] [--quiet]
+    rigidsph resume DIR [--set time.end=...] [--threads N] [--quiet]
+    rigidsph plot DIR
+    rigidsph cases
+    rigidsph info CASE [--set KEY=VALUE ...] [--threads N]
+
+CASE is a path to a TOML case file or the name of a bundled case (``rigidsph cases`` lists them).
+Exit status: 0 success, 2 bad input (case file, override or argument), 1 the run failed
+(``SimulationError``), 130 interrupted.
+
+The solver and plotting modules are imported inside the commands that need them, so ``--help``,
+``cases`` and ``info`` start quickly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import math
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from rigidsph.io.errors import CaseError, SimulationError
+
+EXIT_OK = 0
+EXIT_RUNTIME = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+BYTES_PER_PARTICLE = 2048
+PARTICLE_STEPS_PER_THREAD = 1.0e6  # rough throughput used by `info`
+
+
+class UsageError(Exception):
+    """Bad command-line argument (exit status 2)."""
+
+
+# --------------------------------------------------------------------------------------------------
+# bundled cases
+# --------------------------------------------------------------------------------------------------
+def _cases_dir():
+    return resources.files("rigidsph") / "cases"
+
+
+def bundled_cases() -> list[str]:
+    """Names of the bundled cases (``src/rigidsph/cases/*.toml``), sorted."""
+    try:
+        entries = list(_cases_dir().iterdir())
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    return sorted(e.name[:-5] for e in entries if e.name.endswith(".toml") and e.is_file())
+
+
+@contextmanager
+def case_path(spec: str) -> Iterator[Path]:
+    """Path of CASE: an existing file, else a bundled case of that name (``.toml`` optional)."""
+    p = Path(spec)
+    if p.is_file():
+        yield p
+        return
+    if p.is_dir():
+        raise UsageError(f"{spec} is a folder, not a case file")
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    names = bundled_cases()
+    if name in names and (len(p.parts) == 1):
+        with resources.as_file(_cases_dir() / f"{name}.toml") as path:
+            yield Path(path)
+        return
+    near = difflib.get_close_matches(name, names, n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    listing = f" (bundled cases: {', '.join(names)})" if names else ""
+    raise UsageError(f"no such case file or bundled case: {spec!r}{hint}{listing}")
+
+
+# --------------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------------
+def _parse_sets(items: Sequence[str] | None) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set expects KEY=VALUE (e.g. resolution.dx=2.5e-4), got {item!r}")
+        out[key] = value.strip()
+    return out
+
+
+def _check_threads(n: int | None) -> int | None:
+    if n is None:
+        return None
+    import numba
+
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    if not 1 <= n <= top:
+        raise UsageError(f"--threads must be between 1 and {top} (NUMBA_NUM_THREADS), got {n}")
+    numba.set_num_threads(n)
+    return n
+
+
+def _available_threads() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _load_case(spec: str, sets: dict[str, str]):
+    from rigidsph.io.case import Case
+
+    with case_path(spec) as path:
+        return Case.from_toml(path, overrides=sets)
+
+
+def _print_warnings(case: Any) -> None:
+    for w in getattr(case, "warnings", []) or []:
+        print(f"warning: {w}", file=sys.stderr)
+
+
+def _fmt_count(n: float) -> str:
+    return f"{int(round(n)):,}"
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{int(n)} B"
+
+
+def _fmt_duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.3g} s"
+    if s < 7200:
+        return f"{s / 60:.3g} min"
+    if s < 172800:
+        return f"{s / 3600:.3g} h"
+    return f"{s / 86400:.3g} days"
+
+
+# --------------------------------------------------------------------------------------------------
+# commands
+# --------------------------------------------------------------------------------------------------
+def _interrupt_types(module: Any) -> tuple[type[BaseException], ...]:
+    """KeyboardInterrupt plus the solver's own ``Interrupted`` (raised after it checkpoints)."""
+    extra = getattr(module, "Interrupted", None)
+    if isinstance(extra, type) and issubclass(extra, BaseException):
+        return (KeyboardInterrupt, extra)
+    return (KeyboardInterrupt,)
+
+
+def _interrupted(out_dir: Path) -> int:
+    msg = "interrupted"
+    if (out_dir / "checkpoint.h5").exists():
+        msg += f"; continue with: rigidsph resume {out_dir}"
+    print(msg, file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    sets = _parse_sets(args.set)
+    case = _load_case(args.case, sets)
+    _print_warnings(case)
+    threads = _check_threads(args.threads)
+    out_dir = Path(args.out) if args.out else Path("runs") / case.name
+    import rigidsph.solver.simulation as simulation
+
+    if not args.quiet:
+        print(f"running case {case.name!r} -> {out_dir}")
+    try:
+        simulation.run_case(case, out_dir, threads=threads, quiet=args.quiet)
+    except _interrupt_types(simulation):
+        return _interrupted(out_dir)
+    if not args.quiet:
+        print(f"results in {out_dir}")
+    return EXIT_OK
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    out_dir = Path(args.dir)
+    if not out_dir.is_dir():
+        raise UsageError(f"no such run folder: {args.dir}")
+    sets = _parse_sets(args.set)
+    threads = _check_threads(args.threads)
+    import rigidsph.solver.simulation as simulation
+
+    if not args.quiet:
+        print(f"resuming run in {out_dir}")
+    try:
+        simulation.resume_run(out_dir, threads=threads, quiet=args.quiet, overrides=sets)
+    except _interrupt_types(simulation):
+        return _interrupted(out_dir)
+    if not args.quiet:
+        print(f"results in {out_dir}")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    out_dir = Path(args.dir)
+    if not out_dir.is_dir():
+        raise UsageError(f"no such run folder: {args.dir}")
+    from rigidsph.io.plots import plot_run
+
+    try:
+        paths = plot_run(out_dir)
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
+def cmd_cases(args: argparse.Namespace) -> int:
+    import tomllib
+
+    names = bundled_cases()
+    if not names:
+        print("no bundled cases")
+        return EXIT_OK
+    width = max(len(n) for n in names)
+    for name in names:
+        try:
+            data = tomllib.loads((_cases_dir() / f"{name}.toml").read_text(encoding="utf-8"))
+            sec = data.get("case", {})
+            desc = sec.get("description", "") if isinstance(sec, dict) else ""
+            desc = " ".join(str(desc).split())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+            desc = f"(unreadable: {exc})"
+        print(f"{name:<{width}}  {desc}".rstrip())
+    return EXIT_OK
+
+
+def case_info(case: Any, threads: int | None = None) -> dict:
+    """Estimates printed by ``rigidsph info`` (particle counts, h, dt, steps, memory, wall time)."""
+    from rigidsph.io.case import estimate_flow_speed, estimate_particles
+    from rigidsph.solver.timestep import stable_dt
+
+    r = case.resolved
+    dx = r["resolution"]["dx"]
+    counts = estimate_particles(r)
+    u, origin = estimate_flow_speed(r)
+    c = r["fluid"]["sound_speed"]
+    nu = r["fluid"]["viscosity"] / r["fluid"]["density"]
+    cfl = r["time"]["cfl"]
+    dt_stable = stable_dt(dx, c, u, nu, cfl)
+    dt = r["time"]["dt"] if r["time"]["dt"] > 0 else dt_stable
+    steps = math.ceil(r["time"]["end"] / dt - 1e-9)
+    threads = threads or _available_threads()
+    work = counts["total"] * steps
+    return {
+        "particles": counts,
+        "h": r["resolution"]["h_factor"] * dx,
+        "flow_speed": u,
+        "flow_speed_origin": origin,
+        "dt": dt,
+        "dt_stable": dt_stable,
+        "dt_limit": "acoustic" if dx / (u + c) <= dx * dx / nu else "viscous",
+        "steps": steps,
+        "memory_bytes": counts["total"] * BYTES_PER_PARTICLE,
+        "threads": threads,
+        "wall_time_s": work / (PARTICLE_STEPS_PER_THREAD * threads),
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    case = _load_case(args.case, _parse_sets(args.set))
+    _print_warnings(case)
+    r = case.resolved
+    info = case_info(case, args.threads)
+    dom = r["domain"]
+    ext = [u - lo for lo, u in zip(dom["lower"], dom["upper"], strict=True)]
+    dx = r["resolution"]["dx"]
+    per = [a for a, p in zip("xyz", dom["periodic"], strict=False) if p]
+    lines = [
+        (
+            "case",
+            f"{case.name}" + (f" - {r['case']['description']}" if r["case"]["description"] else ""),
+        ),
+        ("source", str(case.source) if case.source else "-"),
+        (
+            "domain",
+            " x ".join(f"{e:g}" for e in ext)
+            + f" m; walls: {' '.join(dom['walls']) or 'none'}; periodic: {' '.join(per) or 'none'}",
+        ),
+    ]
+    from rigidsph.io.case import shape_properties
+
+    for b in r["bodies"]:
+        w = shape_properties(b)["min_width"]
+        lines.append(
+            (f"body {b['name']}", f"{b['shape']}, {b['motion']}, {w:g} m wide = {w / dx:.3g} dx")
+        )
+    pc = info["particles"]
+    bnd = "ghost" if r["numerics"]["boundary"] == "static_ghost" else "boundary"
+    lines += [
+        (
+            "particles",
+            f"fluid ~ {_fmt_count(pc['fluid'])}, {bnd} ~ {_fmt_count(pc['boundary'])}, "
+            f"total ~ {_fmt_count(pc['total'])}",
+        ),
+        ("dx, h", f"{dx:g} m, {info['h']:.4g} m ({r['resolution']['h_factor']:g} dx)"),
+        (
+            "flow speed",
+            f"U ~ {info['flow_speed']:.3g} m/s ({info['flow_speed_origin']}); "
+            + (
+                f"c/U = {r['fluid']['sound_speed'] / info['flow_speed']:.3g}"
+                if info["flow_speed"] > 0
+                else "c/U = inf"
+            ),
+        ),
+        (
+            "time step",
+            f"{info['dt']:.4g} s"
+            + (
+                " (fixed)"
+                if r["time"]["dt"] > 0
+                else f" (automatic, cfl {r['time']['cfl']:g}, {info['dt_limit']} limit)"
+            ),
+        ),
+        ("steps", f"{_fmt_count(info['steps'])} to t = {r['time']['end']:g} s"),
+        (
+            "memory",
+            f"~ {_fmt_bytes(info['memory_bytes'])} ({BYTES_PER_PARTICLE // 1024} KB/particle)",
+        ),
+        (
+            "wall time",
+            f"~ {_fmt_duration(info['wall_time_s'])} on {info['threads']} thread(s) "
+            f"(at {PARTICLE_STEPS_PER_THREAD:.0e} particle-steps/s per thread)",
+        ),
+    ]
+    width = max(len(k) for k, _ in lines)
+    for k, v in lines:
+        print(f"{k:<{width}}  {v}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------------
+# parser and entry point
+# --------------------------------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse prints usage and exits 2; keep that, no traceback
+        self.print_usage(sys.stderr)
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="rigidsph",
+        description="Rigid bodies settling in viscous fluid by consistent weakly compressible SPH "
+        "(Hashemi, Fatehi & Manzari 2012).",
+        epilog="exit status: 0 ok, 1 run failed, 2 bad input, 130 interrupted",
+    )
+    try:
+        from importlib.metadata import version
+
+        ver = version("rigidsph")
+    except Exception:  # noqa: BLE001 - metadata missing in odd installs
+        ver = "unknown"
+    p.add_argument("--version", action="version", version=f"rigidsph {ver}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def add_set(sp):
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            default=[],
+            help="override a case key, e.g. --set resolution.dx=2.5e-4 --set bodies.disk.density=1100 "
+            "(values parsed as TOML; repeatable)",
+        )
+
+    def add_threads(sp, what="number of Numba threads"):
+        sp.add_argument("--threads", type=int, metavar="N", help=what)
+
+    sp = sub.add_parser("run", help="run a case", description="Run a case file or bundled case.")
+    sp.add_argument("case", metavar="CASE", help="case file (TOML) or bundled case name")
+    sp.add_argument("--out", metavar="DIR", help="output folder (default runs/<case name>)")
+    add_set(sp)
+    add_threads(sp)
+    sp.add_argument("--quiet", action="store_true", help="no progress output")
+    sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("resume", help="continue a run from its last checkpoint")
+    sp.add_argument("dir", metavar="DIR", help="run folder")
+    add_set(sp)
+    add_threads(sp)
+    sp.add_argument("--quiet", action="store_true", help="no progress output")
+    sp.set_defaults(func=cmd_resume)
+
+    sp = sub.add_parser("plot", help="(re)draw the plots of a run folder")
+    sp.add_argument("dir", metavar="DIR", help="run folder")
+    sp.set_defaults(func=cmd_plot)
+
+    sp = sub.add_parser("cases", help="list the bundled cases")
+    sp.set_defaults(func=cmd_cases)
+
+    sp = sub.add_parser("info", help="validate a case and print size/time estimates")
+    sp.add_argument("case", metavar="CASE", help="case file (TOML) or bundled case name")
+    add_set(sp)
+    add_threads(sp, "threads assumed for the wall-time estimate (default: available cores)")
+    sp.set_defaults(func=cmd_info)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help / --version (0) or a usage error (2)
+        code = exc.code
+        return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_BAD_INPUT)
+    try:
+        return int(args.func(args))
+    except (CaseError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SimulationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

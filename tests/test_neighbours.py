@@ -1,0 +1,373 @@
+"""Cell-linked-list neighbour search (rigidsph.numerics.neighbours) against brute force.
+
+Every test compares the SET of ordered pairs (i, j), i ≠ j, |r_i − r_j| < h (minimum image on
+periodic axes) with an O(N²) NumPy reference and with scipy's cKDTree, and checks the stored
+pair data: dx = r_i − r_j (minimum image), r = |dx|, dw = W'(r), CSR layout, symmetry.
+
+Ties |r_ij| = h: the search keeps pairs with r² < h² (strict). Without periodic wrapping the
+NumPy reference below evaluates r² with the same floating-point operations, so the sets must
+be EQUAL, ties included; with wrapping the search shifts coordinates differently from a
+minimum-image formula, so pairs within a relative 1e-12 of h may go either way (they must
+otherwise match exactly).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
+from rigidsph.numerics.kernel import kernel_derivative, sigma
+from rigidsph.numerics.neighbours import (
+    NeighbourSearch,
+    _grid,
+    cell_sort_order,
+    find_neighbours,
+    normalise_box,
+)
+
+BAND = 1e-12  # relative width of the ambiguous shell |r − h| ≤ BAND h on periodic axes
+
+
+# --------------------------------------------------------------------------- helpers
+def _box(box, dim):
+    b = np.zeros(dim)
+    if box is not None:
+        b[:] = [0.0 if v is None else v for v in np.atleast_1d(box)]
+    return b
+
+
+def min_image(dx, box):
+    """Minimum-image difference vectors for periodic lengths ``box`` (0: not periodic)."""
+    dx = np.array(dx, dtype=float)
+    for a, length in enumerate(box):
+        if length > 0:
+            dx[..., a] -= length * np.round(dx[..., a] / length)
+    return dx
+
+
+def pair_keys(i, j, n):
+    """Ordered pairs (i, j) encoded as sorted int64 keys i·n + j."""
+    return np.unique(np.asarray(i, np.int64) * max(n, 1) + np.asarray(j, np.int64))
+
+
+def found_keys(nl):
+    n = nl.start.size - 1
+    i = np.repeat(np.arange(n), np.diff(nl.start))
+    return pair_keys(i, nl.nbr, n)
+
+
+def found_pairs(nl):
+    n = max(nl.start.size - 1, 1)
+    return {(int(k // n), int(k % n)) for k in found_keys(nl)}
+
+
+def brute_pairs(x, h, box=None):
+    """(sure, possible) pair keys: r < h(1 − BAND) and r < h(1 + BAND) with periodic axes;
+    without them both are exactly r² < h², r² evaluated as the search does."""
+    n, d = x.shape
+    b = _box(box, d)
+    diff = x[:, None, :] - x[None, :, :]
+    if np.any(b > 0):
+        diff = min_image(diff, b)
+        r = np.sqrt((diff**2).sum(-1))
+        np.fill_diagonal(r, np.inf)
+        sure = pair_keys(*np.nonzero(r < h * (1 - BAND)), n)
+        poss = pair_keys(*np.nonzero(r < h * (1 + BAND)), n)
+    else:
+        r2 = diff[..., 0] * diff[..., 0]
+        for a in range(1, d):
+            r2 = r2 + diff[..., a] * diff[..., a]
+        np.fill_diagonal(r2, np.inf)
+        sure = poss = pair_keys(*np.nonzero(r2 < h * h), n)
+    return sure, poss
+
+
+def kdtree_pairs(x, h, box=None):
+    """(sure, possible) pair keys from scipy's cKDTree (boxsize on periodic axes)."""
+    n, d = x.shape
+    b = _box(box, d)
+    xw = x.copy()
+    for a in range(d):
+        if b[a] > 0:
+            xw[:, a] = np.mod(xw[:, a], b[a])
+            xw[xw[:, a] >= b[a], a] = 0.0  # np.mod can round up to the length itself
+    tree = cKDTree(xw, boxsize=b if np.any(b > 0) else None)
+    out = []
+    for rad in (h * (1 - BAND), h * (1 + BAND)):
+        p = tree.query_pairs(rad, output_type="ndarray").reshape(-1, 2)
+        out.append(pair_keys(np.r_[p[:, 0], p[:, 1]], np.r_[p[:, 1], p[:, 0]], n))
+    return out[0], out[1]
+
+
+def check_against_brute_force(nl, x, h, box=None, kdtree=True):
+    """Pair set equal to brute force (up to the tie band) and to cKDTree; pair data checked.
+    Returns the found pairs as a set of (i, j)."""
+    n = x.shape[0]
+    got = found_keys(nl)
+    sure, poss = brute_pairs(x, h, box)
+    missing = np.setdiff1d(sure, got)
+    extra = np.setdiff1d(got, poss)
+    show = lambda k: [(int(a // n), int(a % n)) for a in k[:5]]  # noqa: E731
+    assert missing.size == 0, f"{missing.size} pairs missed, e.g. {show(missing)}"
+    assert extra.size == 0, f"{extra.size} spurious pairs, e.g. {show(extra)}"
+    if kdtree:
+        ks, kp = kdtree_pairs(x, h, box)
+        assert np.setdiff1d(ks, got).size == 0, "cKDTree finds pairs the search misses"
+        assert np.setdiff1d(got, kp).size == 0, "the search finds pairs cKDTree does not"
+    check_pair_data(nl, x, h, box)
+    return found_pairs(nl)
+
+
+def check_pair_data(nl, x, h, box=None):
+    """CSR layout, no self/duplicate pairs, dx = min-image(r_i − r_j), r = |dx|, dw = W'(r),
+    and symmetry (j ∈ N(i) ⟺ i ∈ N(j), with opposite dx)."""
+    n, d = x.shape
+    b = _box(box, d)
+    start, nbr = nl.start, nl.nbr
+    assert start.shape == (n + 1,) and start[0] == 0
+    assert np.all(np.diff(start) >= 0)
+    npairs = int(start[-1])
+    assert nl.n_pairs == npairs
+    assert nbr.shape == (npairs,) and nl.r.shape == (npairs,) and nl.dw.shape == (npairs,)
+    assert nl.dx.shape == (npairs, d)
+    i = np.repeat(np.arange(n), np.diff(start))
+    j = nbr.astype(np.int64)
+    assert np.all((j >= 0) & (j < n))
+    assert np.all(i != j), "self pairs"
+    key = i * max(n, 1) + j
+    assert np.unique(key).size == npairs, "duplicate pairs"
+    scale = max(1.0, float(np.abs(x).max()) if n else 1.0)
+    ref = min_image(x[i] - x[j], b)
+    np.testing.assert_allclose(nl.dx, ref, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(nl.r, np.sqrt((nl.dx**2).sum(axis=1)), rtol=1e-14, atol=0)
+    assert np.all(nl.r < h) and np.all(nl.r >= 0)
+    np.testing.assert_allclose(nl.dw, kernel_derivative(nl.r, h, d), rtol=1e-12,
+                               atol=1e-14 * sigma(h, d) / h)
+    # symmetry with antisymmetric dx
+    srt = np.argsort(key)
+    rev = j * max(n, 1) + i
+    pos = np.searchsorted(key[srt], rev)
+    assert np.all(pos < npairs) and np.array_equal(key[srt][np.minimum(pos, npairs - 1)], rev), (
+        "pair list not symmetric"
+    )
+    np.testing.assert_allclose(nl.dx[srt[pos]], -nl.dx, rtol=0, atol=1e-12 * scale)
+    assert np.array_equal(np.sort(nl.cell_order), np.arange(n)), "cell_order not a permutation"
+
+
+def lattice(dim, n, spacing, origin=0.0):
+    ax = [origin + spacing * np.arange(n)] * dim
+    return np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, dim)
+
+
+# --------------------------------------------------------------------------- tests
+@pytest.mark.parametrize("dim,n,h", [(2, 3000, 0.045), (3, 2500, 0.14)])
+def test_random_cloud(dim, n, h):
+    x = np.random.default_rng(101 + dim).random((n, dim))
+    nl = find_neighbours(x, h)
+    got = check_against_brute_force(nl, x, h)
+    assert len(got) > 10 * n  # a meaningful number of pairs
+
+
+@pytest.mark.parametrize("dim,n", [(2, 40), (3, 13)])
+def test_jittered_lattice(dim, n):
+    delta = 0.1
+    rng = np.random.default_rng(202 + dim)
+    x = lattice(dim, n, delta) + rng.uniform(-0.3, 0.3, (n**dim, dim)) * delta
+    h = 2.6 * delta
+    check_against_brute_force(find_neighbours(x, h), x, h)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("axes", ["one", "all"])
+def test_periodic_wrap_around(dim, axes):
+    """Periodic on one axis (the last) or on all; particles also given outside [0, L) (the
+    search must wrap them); compared with cKDTree(boxsize=...)."""
+    rng = np.random.default_rng(303 + 10 * dim + (axes == "all"))
+    h = 0.1
+    lengths = np.array([1.0, 0.73, 0.61][:dim])
+    box = lengths.copy() if axes == "all" else np.where(np.arange(dim) == dim - 1, lengths, 0.0)
+    n = 1500 if dim == 2 else 2500
+    x = rng.random((n, dim)) * lengths
+    nl = find_neighbours(x, h, box=box)
+    got = check_against_brute_force(nl, x, h, box)
+    # some pairs really wrap around
+    i = np.repeat(np.arange(n), np.diff(nl.start))
+    raw = x[i] - x[nl.nbr]
+    assert np.any(np.abs(raw - nl.dx).max(axis=1) > 0.5 * lengths.min()), "no wrapped pair"
+    # the same cloud shifted by whole periods (and, on periodic axes, out of the box)
+    shift = rng.integers(-3, 4, (n, dim)) * box
+    nl2 = find_neighbours(x + shift, h, box=box)
+    check_against_brute_force(nl2, x + shift, h, box, kdtree=True)
+    assert found_pairs(nl2) == got
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("spacing_over_h", [0.5, 1.0])
+def test_particles_on_cell_edges(dim, spacing_over_h):
+    """Lattices with spacing h/2 and h, starting at 0: every particle lies exactly on a cell
+    edge (cells have size h/2), and many pair distances are (to round-off) exactly h or h/2
+    multiples. Non-periodic: exact equality with the reference including ties."""
+    h = 0.1
+    n = 14 if dim == 2 else 9
+    x = lattice(dim, n, spacing_over_h * h)
+    got = check_against_brute_force(find_neighbours(x, h), x, h)
+    if spacing_over_h == 1.0:
+        # pairs at distance exactly h are not neighbours (r < h strictly) — unless the lattice
+        # arithmetic lands a hair below h; the reference with the same arithmetic decided
+        assert len(got) < len(x) * 2 * dim
+    # same lattice periodic with L = n·spacing (cells of size L/ncell = h/2 exactly)
+    box = np.full(dim, n * spacing_over_h * h)
+    check_against_brute_force(find_neighbours(x, h, box=box), x, h, box)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_points_at_multiples_of_h(dim):
+    """Points with coordinates integer multiples of h (exactly representable h = 0.125 and an
+    inexact h = 0.1), mixed with their midpoints."""
+    rng = np.random.default_rng(404 + dim)
+    for h in (0.125, 0.1):
+        k = rng.integers(0, 8, (400, dim)).astype(float)
+        x = np.unique(np.vstack([k, k + 0.5 * rng.integers(0, 2, k.shape)]), axis=0) * h
+        check_against_brute_force(find_neighbours(x, h), x, h)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_empty_cells_between_clusters(dim):
+    """Three tight clusters separated by wide gaps (most cells empty)."""
+    rng = np.random.default_rng(505 + dim)
+    h = 0.05
+    centres = np.array([[0.0] * dim, [1.0] + [0.3] * (dim - 1), [0.2] + [1.1] * (dim - 1)])
+    x = np.vstack([c + 0.04 * rng.standard_normal((120, dim)) for c in centres])
+    got = check_against_brute_force(find_neighbours(x, h), x, h)
+    assert all(a // 120 == c // 120 for a, c in got), "pair across a gap"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("box", [None, "periodic"])
+def test_single_particle(dim, box):
+    h = 0.1
+    x = np.full((1, dim), 0.37)
+    b = None if box is None else np.full(dim, 1.0)
+    nl = find_neighbours(x, h, box=b)
+    assert nl.n_pairs == 0 and np.array_equal(nl.start, [0, 0])
+    assert nl.nbr.size == 0 and nl.dx.shape == (0, dim)
+    check_pair_data(nl, x, h, b)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_two_coincident_particles(dim):
+    """Coincident particles are neighbours with dx = 0, r = 0, W'(0) = 0 (finite)."""
+    h = 0.1
+    x = np.vstack([np.full((2, dim), 0.25), np.full((1, dim), 0.25 + 0.06)])
+    nl = find_neighbours(x, h)
+    got = check_against_brute_force(nl, x, h)
+    assert (0, 1) in got and (1, 0) in got
+    p = nl.start[0]
+    q = p + list(nl.nbr[nl.start[0] : nl.start[1]]).index(1)
+    assert nl.r[q] == 0.0 and nl.dw[q] == 0.0 and np.all(nl.dx[q] == 0.0)
+    assert np.all(np.isfinite(nl.dw)) and np.all(np.isfinite(nl.dx))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("factor", [1 + 1e-9, 1.001, 1.1, 1.2499, 1.25, 1.2501, 1.5, 2.45, 2.5])
+def test_periodic_length_barely_above_2h(dim, factor):
+    """L = 2h·factor on all axes and on the first axis only: the grid falls back to few cells
+    (2 cells of size > h for 2h < L < 2.5h), where each cell is reached through two images."""
+    h = 0.1
+    length = 2 * h * factor
+    rng = np.random.default_rng(606 + dim + int(1000 * factor))
+    n = 150 if dim == 2 else 300
+    for box in (np.full(dim, length), np.where(np.arange(dim) == 0, length, 0.0)):
+        x = rng.random((n, dim)) * np.where(box > 0, box, 3 * h)
+        check_against_brute_force(find_neighbours(x, h, box=box), x, h, box)
+    # two particles close across the periodic boundary only
+    x = np.zeros((2, dim))
+    x[0, 0], x[1, 0] = 0.01 * h, length - 0.01 * h
+    got = found_pairs(find_neighbours(x, h, box=np.full(dim, length)))
+    assert got == {(0, 1), (1, 0)}
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_periodic_length_not_above_2h_raises(dim):
+    h = 0.1
+    x = np.random.default_rng(707).random((20, dim)) * 0.2
+    for length in (2 * h, np.nextafter(2 * h, 0.0), 1.5 * h, 0.5 * h):
+        with pytest.raises(ValueError, match="exceed 2h"):
+            find_neighbours(x, h, box=np.full(dim, length))
+        with pytest.raises(ValueError, match="exceed 2h"):
+            find_neighbours(x, h, box=[length] + [0.0] * (dim - 1))
+        with pytest.raises(ValueError, match="exceed 2h"):
+            NeighbourSearch(dim, h, box=[0.0] * (dim - 1) + [length]).build(x)
+    with pytest.raises(ValueError):
+        find_neighbours(x, h, box=[-1.0] * dim)
+    with pytest.raises(ValueError):
+        find_neighbours(x, h, box=[1.0] * (dim + 1))
+    # just above 2h is accepted
+    find_neighbours(x, h, box=np.full(dim, np.nextafter(2 * h, 1.0)))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_search_reused_for_different_clouds(dim):
+    """One NeighbourSearch (buffers reused and grown) for clouds of growing, shrinking and
+    equal sizes and different densities; each result checked right after its build (a build
+    reuses the buffers of the previous result)."""
+    rng = np.random.default_rng(808 + dim)
+    h = 0.12
+    box = np.array([1.0, 0.0, 0.8][:dim])
+    search = NeighbourSearch(dim, h, box=box)
+    for n, extent in ((300, 1.0), (1500, 1.0), (40, 1.0), (1, 1.0), (0, 1.0), (900, 0.5),
+                      (900, 1.5), (2, 0.01)):
+        x = rng.random((n, dim)) * extent
+        check_against_brute_force(search.build(x), x, h, box)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cell_sort_order_is_a_permutation_grouping_cells(dim):
+    rng = np.random.default_rng(909 + dim)
+    h = 0.1
+    x = rng.random((700, dim))
+    order = cell_sort_order(x, h)
+    assert np.array_equal(np.sort(order), np.arange(len(x)))
+    # the order lists particles cell by cell: cell ids (axis 0 fastest) never decrease
+    lo, cs, nc, _ = _grid(x, h, normalise_box(None, dim))
+    c = np.minimum(((x - lo[:dim]) / cs[:dim]).astype(np.int64), nc[:dim] - 1)
+    cid = c[:, 0] + nc[0] * c[:, 1] + (nc[0] * nc[1] * c[:, 2] if dim == 3 else 0)
+    assert np.all(np.diff(cid[order]) >= 0)
+    # and a sorted cloud gives the same pairs (relabelled)
+    nl = find_neighbours(x[order], h)
+    got = {(int(order[a]), int(order[c])) for a, c in found_pairs(nl)}
+    assert got == {(int(k // len(x)), int(k % len(x))) for k in brute_pairs(x, h)[0]}
+
+
+# --------------------------------------------------------------------------- property test
+@st.composite
+def clouds(draw):
+    dim = draw(st.sampled_from([2, 3]))
+    h = draw(st.floats(0.05, 0.6))
+    n = draw(st.integers(0, 70))
+    periodic = draw(st.lists(st.booleans(), min_size=dim, max_size=dim))
+    factors = draw(st.lists(st.floats(1.0001, 6.0), min_size=dim, max_size=dim))
+    box = np.array([2 * h * f if p else 0.0 for p, f in zip(periodic, factors, strict=True)])
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    extent = np.where(box > 0, box, draw(st.floats(0.01, 3.0)))
+    x = rng.random((n, dim)) * extent
+    mode = draw(st.sampled_from(["plain", "grid", "outside", "duplicates"]))
+    if mode == "grid" and n:  # snap to multiples of h/2: particles on cell edges
+        x = np.round(x / (0.5 * h)) * (0.5 * h)
+    elif mode == "outside" and n:  # periodic images outside the box
+        x = x + rng.integers(-2, 3, x.shape) * box
+    elif mode == "duplicates" and n > 1:
+        x[: n // 3] = x[n - n // 3 :]
+    return x, h, (box if np.any(box > 0) else None)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(clouds())
+def test_property_same_pairs_as_brute_force(case):
+    x, h, box = case
+    nl = find_neighbours(x, h, box=box)
+    check_against_brute_force(nl, x, h, box, kdtree=False)
