@@ -951,7 +951,7 @@ def _resolve_numerics(data: dict) -> dict:
         "ghost_layers": _as_int(t.raw("ghost_layers", 3), t.key("ghost_layers"), ge=1, le=5),
         "resort_interval": _as_int(t.raw("resort_interval", 20), t.key("resort_interval"), ge=1),
         "wall_pressure_solid_neighbours": _as_bool(
-            t.raw("wall_pressure_solid_neighbours", True), t.key("wall_pressure_solid_neighbours")
+            t.raw("wall_pressure_solid_neighbours", False), t.key("wall_pressure_solid_neighbours")
         ),
     }
 

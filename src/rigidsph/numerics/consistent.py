@@ -63,10 +63,13 @@ def _invert_sym(m, out, d):
 
 
 @njit(cache=True, inline="always")
-def _solve_inplace(g, rhs, n):
+def _solve_inplace(g, rhs, n, ref):
     """Gaussian elimination with partial pivoting on the n×n system g x = rhs (x → rhs).
-    Returns False when a pivot is negligible relative to the largest entry."""
-    scale = 0.0
+    Returns False when a pivot is negligible relative to the larger of the largest entry and
+    ``ref``, the natural size of the entries: a system that vanishes identically (e.g. B̂ with
+    two neighbours in 2-D, where the two terms of A cancel) has round-off entries only, and
+    relative to its own largest entry it would look regular."""
+    scale = ref if ref > 0.0 else 0.0
     for r in range(n):
         for c in range(n):
             v = abs(g[r, c])
@@ -256,7 +259,11 @@ def correction_kernel(lo, hi, start, nbr, dx, r, dw, vol, idx2, map2, mult2, idx
                             acc += v[s, ff] * t3[map3[ff, c, dd]]
                         g[row, s] = mult2[s] * acc
                     rhs[row] = -1.0 if c == dd else 0.0
-                ok = _solve_inplace(g, rhs, n2)
+                # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
+                trm = 0.0
+                for a in range(d):
+                    trm += m[a, a]
+                ok = _solve_inplace(g, rhs, n2, trm)
                 if not ok:
                     f |= 2
                     for a in range(d):

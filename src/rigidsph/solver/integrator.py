@@ -15,7 +15,7 @@ from collections import defaultdict
 import numpy as np
 from numba import njit, prange
 
-from ..numerics.consistent import FLAG_B, FLAG_BHAT, correction_kernel, gradient_kernel
+from ..numerics.consistent import FLAG_B, FLAG_BHAT, correction_kernel
 from ..numerics.neighbours import NeighbourSearch
 from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
@@ -154,31 +154,25 @@ class Stepper:
         args = (nl.start, nl.nbr, nl.dx, nl.r, nl.dw, s.vol)
         tm = self.timer
         t0 = time.perf_counter()
-        gradient_kernel(0, n, *args, self.B, s.v, self.gradv)
-        t0 = tm.add("grad_v", t0)
+        K.velocity_pass_kernel(0, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, self.lapv)
+        t0 = tm.add("velocity_pass", t0)
         if pr.boundary == "single_layer" and n > nf:
-            K.wall_pressure_kernel(nf, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, s.rho,
-                                   s.p, s.normal, s.accel, pr.mu, pr.geff,
+            K.wall_pressure_kernel(nf, n, nf, *args, self.B, pr.h, self.lapv, s.rho, s.p,
+                                   s.normal, s.accel, pr.mu, pr.geff,
                                    pr.wall_pressure_solid_neighbours, pr.rho0, pr.p0,
-                                   pr.c * pr.c, self.p_out, self.rho_out, self.lapv)
+                                   pr.c * pr.c, self.p_out, self.rho_out)
             s.p[nf:] = self.p_out[nf:]
             s.rho[nf:] = self.rho_out[nf:]
             t0 = tm.add("wall_pressure", t0)
-        p2 = s.p.reshape(n, 1)
-        K.fluid_pass_kernel(0, nf, *args, self.B, self.Bhat, s.v, self.gradv, s.rho, s.p,
-                            self.gradp, self.lapv, self.dcomp)
-        if n > nf:
-            gradient_kernel(nf, n, *args, self.B, p2, self.gradp)
-        t0 = tm.add("pressure_viscous", t0)
+        K.pressure_pass_kernel(0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp,
+                               self.dcomp)
+        t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
         K.rates_kernel(0, nf, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
                        self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity, True,
                        dv, dr)
         if pr.boundary == "static_ghost" and n > nf:
             # ghost density evolves by the (modified) continuity equation, §6.2
-            if True:
-                K.fluid_pass_kernel(nf, n, *args, self.B, self.Bhat, s.v, self.gradv, s.rho,
-                                    s.p, self.gradp, self.lapv, self.dcomp)
             K.rates_kernel(nf, n, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
                            self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity,
                            False, dv, dr)

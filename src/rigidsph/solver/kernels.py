@@ -2,12 +2,11 @@
 
 A rate evaluation is four passes over the pair list, each writing only its own row:
 
-A. ``gradient_kernel`` (numerics.consistent) on V for every particle → ⟨∇V⟩.
-B. ``wall_pressure_kernel`` on single-layer surface particles: ⟨∇²V⟩_b and P_b from the
-   normal momentum equation (§6.1), ρ_b from the equation of state.
-C. ``fluid_pass_kernel`` on fluid particles: ⟨∇P⟩, ⟨∇²V⟩ and the compact term D_compact of
-   the modified continuity equation (§5) in one loop; ⟨∇P⟩ of solid particles comes from
-   ``gradient_kernel``.
+A. ``velocity_pass_kernel``: ⟨∇V⟩ for every particle and ⟨∇²V⟩ for the fluid, one loop.
+B. ``wall_pressure_kernel`` on single-layer surface particles: P_b from the normal momentum
+   equation (§6.1), ρ_b from the equation of state.
+C. ``pressure_pass_kernel``: ⟨∇P⟩ and the compact term D_compact of the modified continuity
+   equation (§5) in one loop.
 D. ``rates_kernel`` on fluid (and ghost) particles: D_wide, ⟨∇·V⟩ and the final rates
    dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + g_eff + f,  dρ/dt = −ρ[⟨∇·V⟩ + Δt (D_wide − D_compact)],
    and, when asked, the particle-shifting displacement of §8 (Xu et al. 2009).
@@ -20,47 +19,99 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..numerics.kernel import sigma, w
+
 
 @njit(cache=True, parallel=True)
-def wall_pressure_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv, rho, p,
-                         normal, accel, mu, geff, include_solid, rho0, p0, c2, p_out, rho_out,
-                         lapv_out):
+def wall_pressure_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, h, lapv, rho, p, normal,
+                         accel, mu, geff, include_solid, rho0, p0, c2, p_out, rho_out):
     """Single-layer wall pressure (METHOD §6.1, s12–s13) for surface particles in [lo, hi).
 
     Solves (Σ_j ω_j (P_j − P_b)/ρ̄_bj B_b·∇W_bj)·n_b = [−a_b + (μ/ρ_b)⟨∇²V⟩_b + g_eff]·n_b
-    explicitly for P_b, with ρ̄_bj = (ρ_b + ρ_j)/2 using the previous ρ_b. Neighbours j are
-    the fluid particles, plus (include_solid) the other solid particles with their previous
-    pressures. When the sum of the weights Σ c_j is not positive (no fluid on the normal
-    side), P_b is the previous value.
+    explicitly for P_b, with ρ̄_bj = (ρ_b + ρ_j)/2 using the previous ρ_b. By default the
+    neighbours j are the fluid particles and B_b is rebuilt from them alone (exact for linear
+    P, explicit); with ``include_solid`` the full B_b is used and the other solid particles
+    enter with their previous pressures (a Jacobi sweep). When the sum of the weights Σ c_j
+    is not positive (no fluid on the normal side), P_b keeps its previous value.
     """
     d = dx.shape[1]
+    sig = sigma(h, d)
+    lapv_out = lapv
     for i in prange(lo, hi):
-        # Laplacian of every velocity component at the surface particle
+        # ⟨∇²V⟩_b: kernel-weighted (Shepard) average of the fluid neighbours' ⟨∇²V⟩. The
+        # one-sided B̂ of a surface particle is ill-conditioned (|B̂| ~ 10 on flat walls,
+        # up to ~10³ on a disk), so its own Laplacian amplifies noise (docs/method.md).
+        wsum = 0.0
         for q in range(d):
-            acc = 0.0
+            lapv_out[i, q] = 0.0
+        for p_ in range(start[i], start[i + 1]):
+            j = nbr[p_]
+            if j >= nf:
+                continue
+            wk = w(r[p_], h, sig)
+            wsum += wk
+            for q in range(d):
+                lapv_out[i, q] += wk * lapv[j, q]
+        if wsum > 0.0:
+            for q in range(d):
+                lapv_out[i, q] /= wsum
+        # bn = Bᵀ n so that (B·∇W)·n = ∇W·bn. With fluid neighbours only, B is rebuilt from
+        # those neighbours (B_F = [Σ_{j∈F} ω_j ∇W_bj ⊗ (r_j − r_b)]⁻¹) so that the rule stays
+        # exact for a linear pressure field and needs no other surface pressure.
+        m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+        if not include_solid:
             for p_ in range(start[i], start[i + 1]):
                 j = nbr[p_]
-                inv_r = 1.0 / r[p_]
-                eg = 0.0
-                ebe = 0.0
-                for a in range(d):
-                    eg += dx[p_, a] * gradv[i, q, a]
-                    s = 0.0
-                    for b in range(d):
-                        s += Bhat[i, a, b] * dx[p_, b]
-                    ebe += dx[p_, a] * s
-                acc += vol[j] * dw[p_] * ebe * inv_r * inv_r * inv_r * ((v[i, q] - v[j, q]) - eg)
-            lapv_out[i, q] = 2.0 * acc
-        # bn = Bᵀ n so that (B·∇W)·n = ∇W·bn
-        bn0 = 0.0
-        bn1 = 0.0
-        bn2 = 0.0
-        for a in range(d):
-            bn0 += B[i, a, 0] * normal[i, a]
-            if d > 1:
-                bn1 += B[i, a, 1] * normal[i, a]
-            if d > 2:
-                bn2 += B[i, a, 2] * normal[i, a]
+                if j >= nf:
+                    continue
+                c = -vol[j] * dw[p_] / r[p_]
+                x0 = dx[p_, 0]
+                x1 = dx[p_, 1] if d > 1 else 0.0
+                x2 = dx[p_, 2] if d > 2 else 0.0
+                m00 += c * x0 * x0
+                m01 += c * x0 * x1
+                m02 += c * x0 * x2
+                m11 += c * x1 * x1
+                m12 += c * x1 * x2
+                m22 += c * x2 * x2
+            m10 = m01
+            m20 = m02
+            m21 = m12
+            if d == 1:
+                m11 = 1.0
+                m22 = 1.0
+            elif d == 2:
+                m22 = 1.0
+            det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
+                   + m02 * (m10 * m21 - m11 * m20))
+            if abs(det) > 1e-12:
+                inv = 1.0 / det
+                bf00 = (m11 * m22 - m12 * m21) * inv
+                bf01 = (m02 * m21 - m01 * m22) * inv
+                bf02 = (m01 * m12 - m02 * m11) * inv
+                bf11 = (m00 * m22 - m02 * m20) * inv
+                bf12 = (m02 * m10 - m00 * m12) * inv
+                bf22 = (m00 * m11 - m01 * m10) * inv
+            else:
+                bf00 = bf11 = bf22 = 1.0
+                bf01 = bf02 = bf12 = 0.0
+            # B_F is symmetric: bn_b = Σ_a B_F[a, b] n_a
+            n0 = normal[i, 0]
+            n1 = normal[i, 1] if d > 1 else 0.0
+            n2 = normal[i, 2] if d > 2 else 0.0
+            bn0 = bf00 * n0 + bf01 * n1 + bf02 * n2
+            bn1 = bf01 * n0 + bf11 * n1 + bf12 * n2
+            bn2 = bf02 * n0 + bf12 * n1 + bf22 * n2
+        else:
+            bn0 = 0.0
+            bn1 = 0.0
+            bn2 = 0.0
+            for a in range(d):
+                bn0 += B[i, a, 0] * normal[i, a]
+                if d > 1:
+                    bn1 += B[i, a, 1] * normal[i, a]
+                if d > 2:
+                    bn2 += B[i, a, 2] * normal[i, a]
         sc = 0.0
         scp = 0.0
         rb = rho[i]
@@ -87,10 +138,97 @@ def wall_pressure_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gra
         rho_out[i] = rho0 + (pb - p0) / c2
 
 
+@njit(cache=True, inline="always")
+def _bhat_sym(Bhat, i, d):
+    """Symmetric-contracted components of B̂_i: e·B̂·e = b00 x² + x y b01 + ... ."""
+    b00 = Bhat[i, 0, 0]
+    b01 = b02 = b11 = b12 = b22 = 0.0
+    if d > 1:
+        b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
+        b11 = Bhat[i, 1, 1]
+    if d > 2:
+        b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
+        b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
+        b22 = Bhat[i, 2, 2]
+    return b00, b01, b02, b11, b12, b22
+
+
 @njit(cache=True, parallel=True)
-def fluid_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv, rho, p,
-                      gradp_out, lapv_out, dcomp_out):
-    """⟨∇P⟩ (s5), ⟨∇²V⟩ (s14) and D_compact (s18) for particles in [lo, hi), one loop.
+def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv_out,
+                         lapv_out):
+    """⟨∇V⟩_i (s5) for i in [lo, hi) and, for fluid particles (i < nf), ⟨∇²V⟩_i (s14) from
+    the same pairs while they are in cache (the Laplacian needs ⟨∇V⟩_i itself)."""
+    d = dx.shape[1]
+    for i in prange(lo, hi):
+        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+        for p_ in range(start[i], start[i + 1]):
+            j = nbr[p_]
+            c = vol[j] * dw[p_] / r[p_]
+            x0 = dx[p_, 0]
+            x1 = dx[p_, 1] if d > 1 else 0.0
+            x2 = dx[p_, 2] if d > 2 else 0.0
+            dv0 = c * (v[j, 0] - v[i, 0])
+            g00 += dv0 * x0
+            g01 += dv0 * x1
+            g02 += dv0 * x2
+            if d > 1:
+                dv1 = c * (v[j, 1] - v[i, 1])
+                g10 += dv1 * x0
+                g11 += dv1 * x1
+                g12 += dv1 * x2
+            if d > 2:
+                dv2 = c * (v[j, 2] - v[i, 2])
+                g20 += dv2 * x0
+                g21 += dv2 * x1
+                g22 += dv2 * x2
+        for a in range(d):
+            ba0 = B[i, a, 0]
+            ba1 = B[i, a, 1] if d > 1 else 0.0
+            ba2 = B[i, a, 2] if d > 2 else 0.0
+            gradv_out[i, 0, a] = ba0 * g00 + ba1 * g01 + ba2 * g02
+            if d > 1:
+                gradv_out[i, 1, a] = ba0 * g10 + ba1 * g11 + ba2 * g12
+            if d > 2:
+                gradv_out[i, 2, a] = ba0 * g20 + ba1 * g21 + ba2 * g22
+        if i >= nf:
+            continue
+        b00, b01, b02, b11, b12, b22 = _bhat_sym(Bhat, i, d)
+        l0 = 0.0
+        l1 = 0.0
+        l2 = 0.0
+        for p_ in range(start[i], start[i + 1]):
+            j = nbr[p_]
+            x0 = dx[p_, 0]
+            x1 = dx[p_, 1] if d > 1 else 0.0
+            x2 = dx[p_, 2] if d > 2 else 0.0
+            inv_r = 1.0 / r[p_]
+            ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
+            cl = 2.0 * vol[j] * dw[p_] * ebe * inv_r * inv_r * inv_r
+            rg = x0 * gradv_out[i, 0, 0]
+            if d > 1:
+                rg += x1 * gradv_out[i, 0, 1]
+            if d > 2:
+                rg += x2 * gradv_out[i, 0, 2]
+            l0 += cl * ((v[i, 0] - v[j, 0]) - rg)
+            if d > 1:
+                rg = x0 * gradv_out[i, 1, 0] + x1 * gradv_out[i, 1, 1]
+                if d > 2:
+                    rg += x2 * gradv_out[i, 1, 2]
+                l1 += cl * ((v[i, 1] - v[j, 1]) - rg)
+            if d > 2:
+                rg = x0 * gradv_out[i, 2, 0] + x1 * gradv_out[i, 2, 1] + x2 * gradv_out[i, 2, 2]
+                l2 += cl * ((v[i, 2] - v[j, 2]) - rg)
+        lapv_out[i, 0] = l0
+        if d > 1:
+            lapv_out[i, 1] = l1
+        if d > 2:
+            lapv_out[i, 2] = l2
+
+
+@njit(cache=True, parallel=True)
+def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gradp_out,
+                         dcomp_out):
+    """⟨∇P⟩ (s5) and D_compact (s18) for particles in [lo, hi), one loop.
 
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
     linear in ⟨∇P⟩_i is accumulated as a vector and contracted once ⟨∇P⟩_i is known.
@@ -104,20 +242,9 @@ def fluid_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv, rho
         se1 = 0.0
         se2 = 0.0
         dc = 0.0
-        l0 = 0.0
-        l1 = 0.0
-        l2 = 0.0
         pi = p[i]
         rhoi = rho[i]
-        b00 = Bhat[i, 0, 0]
-        b01 = b02 = b11 = b12 = b22 = 0.0
-        if d > 1:
-            b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
-            b11 = Bhat[i, 1, 1]
-        if d > 2:
-            b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
-            b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
-            b22 = Bhat[i, 2, 2]
+        b00, b01, b02, b11, b12, b22 = _bhat_sym(Bhat, i, d)
         for p_ in range(start[i], start[i + 1]):
             j = nbr[p_]
             x0 = dx[p_, 0]
@@ -125,49 +252,30 @@ def fluid_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv, rho
             x2 = dx[p_, 2] if d > 2 else 0.0
             inv_r = 1.0 / r[p_]
             wv = vol[j] * dw[p_]
-            # gradient of P: Σ ω (P_j − P_i) W' e
             c = wv * inv_r * (p[j] - pi)
             gp0 += c * x0
             gp1 += c * x1
             gp2 += c * x2
             ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
             cl = 2.0 * wv * ebe * inv_r * inv_r * inv_r  # 2 ω W' (e·B̂·e) / r
-            # Laplacian of each velocity component: cl·[(v_i − v_j) − r·⟨∇v⟩_i]
-            l0 += cl * ((v[i, 0] - v[j, 0])
-                        - (x0 * gradv[i, 0, 0] + (x1 * gradv[i, 0, 1] if d > 1 else 0.0)
-                           + (x2 * gradv[i, 0, 2] if d > 2 else 0.0)))
-            if d > 1:
-                l1 += cl * ((v[i, 1] - v[j, 1])
-                            - (x0 * gradv[i, 1, 0] + x1 * gradv[i, 1, 1]
-                               + (x2 * gradv[i, 1, 2] if d > 2 else 0.0)))
-            if d > 2:
-                l2 += cl * ((v[i, 2] - v[j, 2])
-                            - (x0 * gradv[i, 2, 0] + x1 * gradv[i, 2, 1] + x2 * gradv[i, 2, 2]))
-            # compact second derivative of P/ρ
             dc += cl * (pi - p[j]) / (0.5 * (rhoi + rho[j]))
             se0 += cl * x0
             se1 += cl * x1
             se2 += cl * x2
-        g = (gp0, gp1, gp2)
-        for a in range(d):
-            s = B[i, a, 0] * g[0]
-            if d > 1:
-                s += B[i, a, 1] * g[1]
-            if d > 2:
-                s += B[i, a, 2] * g[2]
-            gradp_out[i, 0, a] = s
         dcomp = dc
-        dcomp -= (se0 * gradp_out[i, 0, 0]) / rhoi
+        for a in range(d):
+            s_ = B[i, a, 0] * gp0
+            if d > 1:
+                s_ += B[i, a, 1] * gp1
+            if d > 2:
+                s_ += B[i, a, 2] * gp2
+            gradp_out[i, 0, a] = s_
+        dcomp -= se0 * gradp_out[i, 0, 0] / rhoi
         if d > 1:
-            dcomp -= (se1 * gradp_out[i, 0, 1]) / rhoi
+            dcomp -= se1 * gradp_out[i, 0, 1] / rhoi
         if d > 2:
-            dcomp -= (se2 * gradp_out[i, 0, 2]) / rhoi
+            dcomp -= se2 * gradp_out[i, 0, 2] / rhoi
         dcomp_out[i] = dcomp
-        lapv_out[i, 0] = l0
-        if d > 1:
-            lapv_out[i, 1] = l1
-        if d > 2:
-            lapv_out[i, 2] = l2
 
 
 @njit(cache=True, parallel=True)

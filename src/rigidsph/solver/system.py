@@ -51,7 +51,7 @@ class Params:
     contact_enabled: bool
     contact_eps: float
     contact_k: float
-    wall_pressure_solid_neighbours: bool = True
+    wall_pressure_solid_neighbours: bool = False
 
     @property
     def nu(self) -> float:
@@ -131,7 +131,7 @@ def _params_from_case(r: dict) -> Params:
         contact_enabled=bool(con.get("enabled", True)),
         contact_eps=float(con.get("range", 1.0)) * dx,
         contact_k=float(con.get("stiffness", 0.0)),
-        wall_pressure_solid_neighbours=bool(num.get("wall_pressure_solid_neighbours", True)),
+        wall_pressure_solid_neighbours=bool(num.get("wall_pressure_solid_neighbours", False)),
     )
 
 
