@@ -295,19 +295,38 @@ def rates_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, rho, gradv, gradp, l
             div += gradv[i, a, a]
         dwide = 0.0
         if modified:
+            # D_wide = B_i : Σ_j ω_j W'_ij/r_ij (G_j − G_i) ⊗ r_ij with G = ⟨∇P⟩/ρ
             gi0 = gradp[i, 0, 0] / rhoi
             gi1 = gradp[i, 0, 1] / rhoi if d > 1 else 0.0
             gi2 = gradp[i, 0, 2] / rhoi if d > 2 else 0.0
+            t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
             for p_ in range(start[i], start[i + 1]):
                 j = nbr[p_]
-                c = vol[j] * dw[p_] / r[p_] / rho[j]
-                ci = vol[j] * dw[p_] / r[p_]
-                for a in range(d):
-                    s = 0.0
-                    for b in range(d):
-                        s += B[i, a, b] * dx[p_, b]
-                    gia = gi0 if a == 0 else (gi1 if a == 1 else gi2)
-                    dwide += (c * gradp[j, 0, a] - ci * gia) * s
+                c = vol[j] * dw[p_] / r[p_]
+                inv_rj = 1.0 / rho[j]
+                x0 = dx[p_, 0]
+                x1 = dx[p_, 1] if d > 1 else 0.0
+                x2 = dx[p_, 2] if d > 2 else 0.0
+                g0 = c * (gradp[j, 0, 0] * inv_rj - gi0)
+                t00 += g0 * x0
+                t01 += g0 * x1
+                t02 += g0 * x2
+                if d > 1:
+                    g1 = c * (gradp[j, 0, 1] * inv_rj - gi1)
+                    t10 += g1 * x0
+                    t11 += g1 * x1
+                    t12 += g1 * x2
+                if d > 2:
+                    g2 = c * (gradp[j, 0, 2] * inv_rj - gi2)
+                    t20 += g2 * x0
+                    t21 += g2 * x1
+                    t22 += g2 * x2
+            dwide = B[i, 0, 0] * t00
+            if d > 1:
+                dwide += B[i, 0, 1] * t01 + B[i, 1, 0] * t10 + B[i, 1, 1] * t11
+            if d > 2:
+                dwide += (B[i, 0, 2] * t02 + B[i, 1, 2] * t12 + B[i, 2, 0] * t20
+                          + B[i, 2, 1] * t21 + B[i, 2, 2] * t22)
         if modified:
             drhodt[i] = -rhoi * (div + dt_filter * (dwide - dcomp[i]))
         else:

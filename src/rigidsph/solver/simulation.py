@@ -254,6 +254,22 @@ class Simulation:
         self.particle_steps = int(meta["particle_steps"])
 
     # ------------------------------------------------------------------- loop
+    def advance(self, t_target: float, check: bool = True, max_steps: int | None = None) -> None:
+        """Step (without writing outputs) until t reaches ``t_target`` exactly or max_steps."""
+        k = 0
+        while self.t < t_target - 1e-12 * max(t_target, 1e-30):
+            dt = min(self.dt(), t_target - self.t)
+            if (self.step_count % self.system.params.resort_interval) == 0:
+                self.system.resort()
+            self.stepper.step(dt, self.t)
+            self.t += dt
+            self.step_count += 1
+            if check:
+                self.check()
+            k += 1
+            if max_steps is not None and k >= max_steps:
+                break
+
     def run(self, quiet: bool = False, resume_meta: dict | None = None,
             stop_after_steps: int | None = None) -> dict:
         out = self.out_dir
@@ -313,6 +329,7 @@ class Simulation:
                 self._outputs(csv, snaps, eps_t)
                 if self.t >= self.next_ckpt - eps_t:
                     self.next_ckpt += self.ckpt_interval
+                    csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
                 self.stepper.timer.add("output", t0)
                 if bar is not None and (time.perf_counter() - last_bar > 0.5):
@@ -323,8 +340,10 @@ class Simulation:
                         f"{self.particle_steps / max(self.wall_time, 1e-9):.3g} particle-steps/s",
                         refresh=True)
                 if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
+                    csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
                     raise Interrupted
+            csv.flush()
             save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
         finally:
             if bar is not None:

@@ -205,6 +205,9 @@ def build_system(r: dict) -> ParticleSystem:
             om = compile_expression(b.get("prescribed_angular_velocity", "0"),
                                     f"bodies.{b['name']}.prescribed_angular_velocity", ("t",))
             prescribed[s] = (fns, om)
+            # the state at t = 0 (the first step's trapezoidal rule starts from it)
+            velocity[s] = [float(f(t=0.0)) for f in fns]
+            omega[s] = float(om(t=0.0))
     solids = bd.Solids(names, kind, center, angle, velocity, omega, np.zeros((S, dim)),
                        np.zeros(S), mass, inertia, area, radius, shape_list, prescribed)
 

@@ -1,0 +1,99 @@
+"""Throughput of the complete step on paper case A (issue: performance).
+
+    python benchmarks/step.py [--dx 2e-4 1e-4 5e-5] [--steps 20] [--threads 1 2]
+                              [--json out.json]
+
+For each resolution and thread count (each in a fresh subprocess, so the thread pool is
+set before Numba starts) it builds case A (single-layer walls, modified continuity and
+shifting on), runs a warm-up step, then times ``--steps`` steps and reports particle-steps
+per second, pair interactions per second, the time per phase and the peak resident memory
+per particle. Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
+0.02 × 0.06 / dx²).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _child(dx: float, steps: int) -> dict:
+    import numba
+
+    from rigidsph.io.case import Case
+    from rigidsph.solver.simulation import Simulation
+
+    case = Case.from_toml(ROOT / "cases" / "single_disk.toml",
+                          overrides={"resolution.dx": dx, "time.end": 1.0})
+    import rigidsph.solver.integrator  # noqa: F401  (imports and JIT caches before the baseline)
+
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    sim = Simulation(case.resolved, None)
+    n = sim.system.n
+    sim.advance(1e9, max_steps=2)  # compile + warm-up
+    st = sim.stepper
+    st.timer.t.clear()
+    pairs0 = st.pairs_total
+    t0 = time.perf_counter()
+    sim.advance(1e9, max_steps=steps)
+    wall = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    pairs = (st.pairs_total - pairs0) / steps
+    return {
+        "dx": dx,
+        "particles": n,
+        "threads": numba.get_num_threads(),
+        "steps": steps,
+        "wall_s": wall,
+        "particle_steps_per_second": n * steps / wall,
+        "pairs_per_particle": pairs / n,
+        # pair visits per step: correction + 2 stages × (velocity 2, pressure 1, rates 1)
+        # + shifting 2, plus the neighbour search's two sweeps over candidates (not counted)
+        "pair_interactions_per_second": pairs * 11 * steps / wall,
+        "phase_seconds_per_step": {k: v / steps for k, v in st.timer.t.items()},
+        "peak_rss_bytes_per_particle": (rss - rss0 * 1024) / n,
+        "baseline_rss_bytes": rss0 * 1024,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--dx", type=float, nargs="+", default=[2e-4, 1e-4, 5e-5])
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.child:
+        print(json.dumps(_child(a.dx[0], a.steps)))
+        return 0
+    results = []
+    for dx in a.dx:
+        for th in a.threads:
+            env = dict(os.environ, NUMBA_NUM_THREADS=str(th))
+            out = subprocess.run([sys.executable, __file__, "--child", "--dx", str(dx),
+                                  "--steps", str(a.steps)], env=env, capture_output=True,
+                                 text=True, check=True)
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            results.append(r)
+            ph = ", ".join(f"{k} {1e3 * v:.1f}" for k, v in
+                           sorted(r["phase_seconds_per_step"].items(), key=lambda kv: -kv[1]))
+            print(f"N={r['particles']:>7d} threads={th}  {r['particle_steps_per_second']:.3g} "
+                  f"particle-steps/s  {r['pair_interactions_per_second']:.3g} pairs/s  "
+                  f"{r['peak_rss_bytes_per_particle']:.0f} B/particle  [ms/step: {ph}]",
+                  flush=True)
+    if a.json:
+        a.json.write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,294 @@
+"""Runs and reports the paper's three cases (METHOD.md §9) against the published results.
+
+    python validation/paper_cases.py run  A --dx 2.5e-4 1.6666666666666666e-4 1e-4 [--ghost 1e-4]
+    python validation/paper_cases.py run  B1 | B | C [--dx ...] [--end T]
+    python validation/paper_cases.py report         # tables + PNGs into docs/validation/
+
+``run`` executes ``rigidsph run`` for each resolution into ``runs/paper/<case>_<dx>`` (a
+finished run is not repeated; an interrupted one is resumed). ``report`` reads those runs
+and writes ``docs/validation/paper_*.png`` and ``docs/validation/paper_cases.md`` (the
+section included in docs/validation.md), every number with the run folder it came from.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "runs" / "paper"
+DOCS = ROOT / "docs" / "validation"
+
+# Glowinski et al. (2001) as re-plotted in the paper (METHOD §9)
+REF_T = np.array([0.012, 0.043, 0.077, 0.122, 0.157, 0.235, 0.311, 0.421, 0.523, 0.623, 0.666,
+                  0.702, 0.728, 0.744])
+REF_V = np.array([-0.0102, -0.0259, -0.0374, -0.0465, -0.0499, -0.0535, -0.0549, -0.0552,
+                  -0.0558, -0.0556, -0.0550, -0.0533, -0.0474, -0.0395])
+V_TERMINAL = 0.0554
+
+CASES = {"A": "single_disk.toml", "B": "dkt.toml", "C": "obstacle.toml", "B1": "dkt.toml"}
+
+
+def run_folder(case: str, dx: float, ghost: bool = False) -> Path:
+    tag = f"{case}_{1 / dx:.0f}" + ("_ghost" if ghost else "")
+    return RUNS / tag
+
+
+def do_run(case: str, dx: float, end: float | None, ghost: bool, threads: int | None) -> None:
+    out = run_folder(case, dx, ghost)
+    cmd = [sys.executable, "-m", "rigidsph.cli"]
+    sets = [f"resolution.dx={dx!r}"]
+    if end is not None:
+        sets.append(f"time.end={end!r}")
+    if ghost:
+        sets.append("numerics.boundary=static_ghost")
+    if case == "B1":  # case B's disk alone: is rho_s = 1100, mu = 1e-3 consistent with 0.048?
+        sets += ["bodies.upper.center=[0.01,0.03]", "bodies.lower.center=[0.01,0.05]"]
+    run_json = out / "run.json"
+    done = False
+    if run_json.exists():
+        info = json.loads(run_json.read_text())
+        done = info.get("time", 0) >= info["case"]["time"]["end"] - 1e-9 and (
+            end is None or abs(info["case"]["time"]["end"] - end) < 1e-12)
+    if done:
+        print(f"{out}: finished already")
+        return
+    th = ["--threads", str(threads)] if threads else []
+    if (out / "checkpoint.h5").exists() and run_json.exists():
+        args = cmd + ["resume", str(out), "--quiet"] + th
+    else:
+        args = cmd + ["run", str(ROOT / "cases" / CASES[case]), "--out", str(out), "--quiet"] + th
+        for s in sets:
+            args += ["--set", s]
+    print(" ".join(args), flush=True)
+    subprocess.run(args, check=True)
+
+
+def _load(out: Path):
+    from rigidsph.io.output import read_bodies_csv, read_run_json
+
+    return read_bodies_csv(out / "bodies.csv"), read_run_json(out / "run.json")
+
+
+def _snapshot_near(out: Path, t: float):
+    from rigidsph.io.output import read_pvd
+
+    entries = read_pvd(out / "snapshots" / "particles.pvd")
+    if not entries:
+        return None
+    k = int(np.argmin([abs(e[0] - t) for e in entries]))
+    return entries[k][0], out / "snapshots" / entries[k][1]
+
+
+def _pressure_plot(out: Path, t: float, png: Path, title: str) -> float | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import meshio
+
+    near = _snapshot_near(out, t)
+    if near is None:
+        return None
+    ts, path = near
+    m = meshio.read(path)
+    x = m.points[:, :2]
+    p = m.point_data["pressure"]
+    fluid = m.point_data["solid"] < 0
+    fig, ax = plt.subplots(figsize=(3.2, 8))
+    lim = np.percentile(np.abs(p[fluid]), 99.5)
+    tc = ax.tricontourf(x[fluid, 0], x[fluid, 1], p[fluid], levels=np.linspace(-lim, lim, 31),
+                        cmap="RdBu_r", extend="both")
+    ax.plot(x[~fluid, 0], x[~fluid, 1], "k.", ms=0.6)
+    ax.set_aspect("equal")
+    ax.set_title(f"{title}\nP (Pa) at t = {ts:.3f} s", fontsize=8)
+    fig.colorbar(tc, ax=ax, shrink=0.6)
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return ts
+
+
+def report_a(lines: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted([p for p in RUNS.glob("A_*") if (p / "run.json").exists()],
+                  key=lambda p: (p.name.endswith("ghost"), int(p.name.split("_")[1])))
+    if not runs:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(REF_T, REF_V, "ko", label="Glowinski et al. (FEM), re-plotted in the paper")
+    lines += ["### Case A — one disk settling in a closed channel", "",
+              "Parameters: METHOD §9 A (`cases/single_disk.toml`). Reference: Glowinski's "
+              "v(t) as re-plotted in the paper; terminal velocity 0.0554 m/s.", "",
+              "| run | δ (m) | D/δ | method | particles | v(0.235 s) (m/s) | error vs ref | "
+              "v_terminal (m/s) | error vs 0.0554 | t₉₅ (s) | RMS error vs curve (t ≤ 0.65 s) | "
+              "wall time |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for out in runs:
+        hist, info = _load(out)
+        d = hist["disk"]
+        t, vy = d["time"], d["vy"]
+        dx = info["case"]["resolution"]["dx"]
+        method = info["case"]["numerics"]["boundary"]
+        v235 = float(np.interp(0.235, t, vy))
+        mask = (t > 0.3) & (t < 0.6)
+        vterm = float(-np.mean(vy[mask])) if mask.any() else float("nan")
+        reach = np.nonzero(-vy >= 0.95 * V_TERMINAL)[0]
+        t95 = float(t[reach[0]]) if reach.size else float("nan")
+        tm = REF_T <= min(0.65, t[-1])
+        rms = float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
+        lines.append(
+            f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
+            f"{info['particles']} | {v235:.5f} | {100 * (v235 / -0.0535 - 1):+.2f} % | "
+            f"{vterm:.5f} | {100 * (vterm / V_TERMINAL - 1):+.2f} % | {t95:.3f} | "
+            f"{rms:.2e} | {info['wall_time_s'] / 60:.1f} min |")
+        ax.plot(t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({method})")
+        if method == "single_layer" and t[-1] >= 0.63:
+            _pressure_plot(out, 0.64, DOCS / f"paper_A_pressure_{1 / dx:.0f}.png",
+                           f"case A, δ = 1/{1 / dx:.0f} m")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("v_y (m/s)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(DOCS / "paper_A_velocity.png", dpi=130)
+    plt.close(fig)
+    lines += ["", "![case A velocity](validation/paper_A_velocity.png)", ""]
+    for png in sorted(DOCS.glob("paper_A_pressure_*.png")):
+        lines.append(f"![case A pressure](validation/{png.name})")
+    lines.append("")
+
+
+def report_b(lines: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for out in sorted(RUNS.glob("B1_*")):
+        if not (out / "run.json").exists():
+            continue
+        hist, info = _load(out)
+        for name, d in hist.items():
+            m = d["time"] > 0.5 * d["time"][-1]
+            lines.append(f"Single case-B disk alone (`{out.relative_to(ROOT)}`, body `{name}`): "
+                         f"terminal speed {-np.mean(d['vy'][m]):.4f} m/s over "
+                         f"t > {0.5 * d['time'][-1]:.2f} s (paper's peak settling speed of the "
+                         "pair ≈ 0.048 m/s).")
+            break
+        lines.append("")
+    for out in sorted(RUNS.glob("B_*")):
+        if not (out / "run.json").exists():
+            continue
+        hist, info = _load(out)
+        lo, up = hist["lower"], hist["upper"]
+        t = lo["time"]
+        gap = np.hypot(lo["x"] - up["x"], lo["y"] - up["y"]) - 0.002
+        k = int(np.argmin(gap))
+        swap = np.nonzero(up["y"] < lo["y"])[0]
+        vmax = float(max(-lo["vy"].min(), -up["vy"].min()))
+        lines += [f"### Case B — drafting, kissing, tumbling (`{out.relative_to(ROOT)}`)", "",
+                  f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
+                  f"wall time {info['wall_time_s'] / 60:.1f} min.", "",
+                  "| quantity | rigidsph | paper |", "|---|---|---|",
+                  f"| peak settling speed | {vmax:.4f} m/s | ≈ 0.048 m/s |",
+                  f"| minimum gap (kissing) | {gap[k]:.2e} m at t = {t[k]:.3f} s | kissing "
+                  "from ≈ 0.3 s |",
+                  f"| disks swap (tumbling) | "
+                  f"{'t = %.3f s' % t[swap[0]] if swap.size else 'not within the run'} | "
+                  "between ≈ 0.75 and 0.95 s |", ""]
+        fig, axs = plt.subplots(2, 2, figsize=(8, 5.5), sharex=True)
+        for d, nm in ((lo, "lower (leading)"), (up, "upper (trailing)")):
+            for ax, key in zip(axs.ravel(), ("x", "y", "vx", "vy"), strict=True):
+                ax.plot(d["time"], d[key], label=nm)
+                ax.set_ylabel(key)
+        axs[0, 0].legend(fontsize=7)
+        for ax in axs[1]:
+            ax.set_xlabel("t (s)")
+        fig.tight_layout()
+        fig.savefig(DOCS / "paper_B_motion.png", dpi=130)
+        plt.close(fig)
+        lines += ["![case B](validation/paper_B_motion.png)", ""]
+        for tt in (0.75, 0.95):
+            png = DOCS / f"paper_B_pressure_{int(tt * 100)}.png"
+            if _pressure_plot(out, tt, png, "case B") is not None:
+                lines.append(f"![case B pressure {tt}](validation/{png.name})")
+        lines.append("")
+
+
+def report_c(lines: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for out in sorted(RUNS.glob("C_*")):
+        if not (out / "run.json").exists():
+            continue
+        hist, info = _load(out)
+        d = hist["disk"]
+        fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
+        for ax, key, lab in zip(axs, ("vy", "vx", "omega"), ("v_y (m/s)", "v_x (m/s)",
+                                                            "ω (rad/s)"), strict=True):
+            ax.plot(d["time"], d[key])
+            ax.set_ylabel(lab)
+            ax.grid(alpha=0.3)
+        axs[-1].set_xlabel("t (s)")
+        fig.tight_layout()
+        fig.savefig(DOCS / "paper_C_velocity.png", dpi=130)
+        plt.close(fig)
+        k = int(np.argmax(np.abs(d["vx"])))
+        lines += [f"### Case C — disk past an obstacle (`{out.relative_to(ROOT)}`)", "",
+                  f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
+                  f"wall time {info['wall_time_s'] / 60:.1f} min. Largest |v_x| = "
+                  f"{abs(d['vx'][k]):.4f} m/s at t = {d['time'][k]:.3f} s; largest |ω| = "
+                  f"{np.abs(d['omega']).max():.2f} rad/s.", "",
+                  "![case C](validation/paper_C_velocity.png)"]
+        if _pressure_plot(out, 0.34, DOCS / "paper_C_pressure_34.png", "case C") is not None:
+            lines.append("![case C pressure](validation/paper_C_pressure_34.png)")
+        lines.append("")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("case", choices=sorted(CASES))
+    r.add_argument("--dx", type=float, nargs="+")
+    r.add_argument("--ghost", type=float, nargs="*", default=[])
+    r.add_argument("--end", type=float)
+    r.add_argument("--threads", type=int)
+    sub.add_parser("report")
+    a = ap.parse_args(argv)
+    if a.cmd == "run":
+        defaults = {"A": [2.5e-4], "B": [2e-4], "B1": [2e-4], "C": [2.5e-4]}
+        for dx in a.dx or defaults[a.case]:
+            do_run(a.case, dx, a.end, False, a.threads)
+        for dx in a.ghost:
+            do_run(a.case, dx, a.end, True, a.threads)
+        return 0
+    DOCS.mkdir(parents=True, exist_ok=True)
+    lines = ["## Rigid bodies and the paper's cases", "",
+             "Produced by `python validation/paper_cases.py report` from the runs named in "
+             "each table (each made by `python validation/paper_cases.py run ...`, see "
+             "docs/validation.md).", ""]
+    report_a(lines)
+    report_b(lines)
+    report_c(lines)
+    (DOCS / "paper_cases.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
