@@ -172,10 +172,11 @@ class Stepper:
                        self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity, True,
                        dv, dr)
         if pr.boundary == "static_ghost" and n > nf:
-            # ghost density evolves by the (modified) continuity equation, §6.2
+            # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
+            # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
+            # compact term of the modified equation made them blow up within 200 steps
             K.rates_kernel(nf, n, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
-                           self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity,
-                           False, dv, dr)
+                           self.dcomp, pr.mu, self.accel_extra, dt, False, False, dv, dr)
         t0 = tm.add("continuity", t0)
         self._body_forces(t)
         tm.add("bodies", t0)
