@@ -41,8 +41,13 @@ def test_unit_integral_radial(dim, h):
     an 8-point Gauss–Legendre rule (exact to degree 15) must agree to 1e-14.
     """
     measure = {1: lambda r: 2.0, 2: lambda r: 2.0 * math.pi * r, 3: lambda r: 4.0 * math.pi * r**2}
-    val, err = integrate.quad(lambda r: measure[dim](r) * float(kernel_value(r, h, dim)), 0.0, h,
-                              epsabs=1e-13, epsrel=1e-13)
+    val, err = integrate.quad(
+        lambda r: measure[dim](r) * float(kernel_value(r, h, dim)),
+        0.0,
+        h,
+        epsabs=1e-13,
+        epsrel=1e-13,
+    )
     assert abs(val - 1.0) <= 10.0 * err + 1e-14, (val, err)
     xg, wg = np.polynomial.legendre.leggauss(8)
     r = 0.5 * h * (xg + 1.0)
@@ -59,8 +64,15 @@ def test_unit_integral_cartesian_2d():
     def half(x):
         return math.sqrt(max(h * h - x * x, 0.0))
 
-    val, err = integrate.dblquad(lambda y, x: float(kernel_value(math.hypot(x, y), h, 2)),
-                                 -h, h, lambda x: -half(x), half, epsabs=1e-13, epsrel=1e-13)
+    val, err = integrate.dblquad(
+        lambda y, x: float(kernel_value(math.hypot(x, y), h, 2)),
+        -h,
+        h,
+        lambda x: -half(x),
+        half,
+        epsabs=1e-13,
+        epsrel=1e-13,
+    )
     assert abs(val - 1.0) <= 10.0 * err + 1e-13, (val, err)
 
 
@@ -72,9 +84,17 @@ def test_unit_integral_cartesian_3d():
     def wr(z, y, x):
         return float(kernel_value(math.sqrt(x * x + y * y + z * z), h, 3))
 
-    val, err = integrate.tplquad(wr, 0.0, h, 0.0, lambda x: math.sqrt(max(h * h - x * x, 0.0)),
-                                 0.0, lambda x, y: math.sqrt(max(h * h - x * x - y * y, 0.0)),
-                                 epsabs=1e-11, epsrel=1e-11)
+    val, err = integrate.tplquad(
+        wr,
+        0.0,
+        h,
+        0.0,
+        lambda x: math.sqrt(max(h * h - x * x, 0.0)),
+        0.0,
+        lambda x, y: math.sqrt(max(h * h - x * x - y * y, 0.0)),
+        epsabs=1e-11,
+        epsrel=1e-11,
+    )
     assert abs(8.0 * val - 1.0) <= 10.0 * 8.0 * err + 1e-13, (8.0 * val, err)
 
 
@@ -95,8 +115,9 @@ def test_derivative_matches_central_differences(dim, h):
     assert np.max(np.abs(fd - an)) <= 1e-8 * scale
     # and the closed form of the docstring: W' = −20 σ q (1 − q)^3 / h
     q = r / h
-    np.testing.assert_allclose(an, -20.0 * sigma(h, dim) * q * (1 - q) ** 3 / h, rtol=1e-13,
-                               atol=0.0)
+    np.testing.assert_allclose(
+        an, -20.0 * sigma(h, dim) * q * (1 - q) ** 3 / h, rtol=1e-13, atol=0.0
+    )
     # the derivative is negative on (0, h): W decreases monotonically
     assert np.all(an < 0.0)
 
@@ -141,7 +162,9 @@ def test_numba_scalars_match_vectorised(dim):
     h = 0.61
     s = sigma(h, dim)
     r = np.linspace(0.0, 1.2 * h, 97)
-    np.testing.assert_allclose([w(ri, h, s) for ri in r], kernel_value(r, h, dim), rtol=1e-14,
-                               atol=1e-14 * s)
-    np.testing.assert_allclose([dwdr(ri, h, s) for ri in r], kernel_derivative(r, h, dim),
-                               rtol=1e-14, atol=1e-14 * s / h)
+    np.testing.assert_allclose(
+        [w(ri, h, s) for ri in r], kernel_value(r, h, dim), rtol=1e-14, atol=1e-14 * s
+    )
+    np.testing.assert_allclose(
+        [dwdr(ri, h, s) for ri in r], kernel_derivative(r, h, dim), rtol=1e-14, atol=1e-14 * s / h
+    )

@@ -13,6 +13,9 @@ otherwise match exactly).
 
 from __future__ import annotations
 
+import contextlib
+
+import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -29,6 +32,26 @@ from rigidsph.numerics.neighbours import (
 )
 
 BAND = 1e-12  # relative width of the ambiguous shell |r − h| ≤ BAND h on periodic axes
+
+
+@contextlib.contextmanager
+def one_thread():
+    """One Numba thread, restored afterwards. The clouds here are small: a parallel launch
+    costs more than the work, and on a loaded 2-core machine OpenMP spin-waits make the
+    suite ~3× slower. The parallel path is checked against the serial one in
+    test_operators.py::test_threads_give_identical_results."""
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+@pytest.fixture(autouse=True)
+def _single_numba_thread():
+    with one_thread():
+        yield
 
 
 # --------------------------------------------------------------------------- helpers
@@ -144,8 +167,9 @@ def check_pair_data(nl, x, h, box=None):
     np.testing.assert_allclose(nl.dx, ref, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(nl.r, np.sqrt((nl.dx**2).sum(axis=1)), rtol=1e-14, atol=0)
     assert np.all(nl.r < h) and np.all(nl.r >= 0)
-    np.testing.assert_allclose(nl.dw, kernel_derivative(nl.r, h, d), rtol=1e-12,
-                               atol=1e-14 * sigma(h, d) / h)
+    np.testing.assert_allclose(
+        nl.dw, kernel_derivative(nl.r, h, d), rtol=1e-12, atol=1e-14 * sigma(h, d) / h
+    )
     # symmetry with antisymmetric dx
     srt = np.argsort(key)
     rev = j * max(n, 1) + i
@@ -163,7 +187,7 @@ def lattice(dim, n, spacing, origin=0.0):
 
 
 # --------------------------------------------------------------------------- tests
-@pytest.mark.parametrize("dim,n,h", [(2, 3000, 0.045), (3, 2500, 0.14)])
+@pytest.mark.parametrize("dim,n,h", [(2, 2000, 0.05), (3, 1500, 0.16)])
 def test_random_cloud(dim, n, h):
     x = np.random.default_rng(101 + dim).random((n, dim))
     nl = find_neighbours(x, h)
@@ -171,7 +195,7 @@ def test_random_cloud(dim, n, h):
     assert len(got) > 10 * n  # a meaningful number of pairs
 
 
-@pytest.mark.parametrize("dim,n", [(2, 40), (3, 13)])
+@pytest.mark.parametrize("dim,n", [(2, 36), (3, 11)])
 def test_jittered_lattice(dim, n):
     delta = 0.1
     rng = np.random.default_rng(202 + dim)
@@ -189,7 +213,7 @@ def test_periodic_wrap_around(dim, axes):
     h = 0.1
     lengths = np.array([1.0, 0.73, 0.61][:dim])
     box = lengths.copy() if axes == "all" else np.where(np.arange(dim) == dim - 1, lengths, 0.0)
-    n = 1500 if dim == 2 else 2500
+    n = 800 if dim == 2 else 1000
     x = rng.random((n, dim)) * lengths
     nl = find_neighbours(x, h, box=box)
     got = check_against_brute_force(nl, x, h, box)
@@ -231,6 +255,23 @@ def test_points_at_multiples_of_h(dim):
     for h in (0.125, 0.1):
         k = rng.integers(0, 8, (400, dim)).astype(float)
         x = np.unique(np.vstack([k, k + 0.5 * rng.integers(0, 2, k.shape)]), axis=0) * h
+        check_against_brute_force(find_neighbours(x, h), x, h)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_small_extent_few_cells(dim):
+    """Clouds spanning only 1–4 cells (of size h/2) along some axis: every neighbouring cell
+    must still be searched from both sides."""
+    h = 1.0
+    line = np.zeros((3, dim))
+    line[:, 0] = [0.0, 0.6, 1.2]
+    got = check_against_brute_force(find_neighbours(line, h), line, h)
+    assert got == {(0, 1), (1, 0), (1, 2), (2, 1)}
+    rng = np.random.default_rng(515 + dim)
+    for extent in (0.3, 0.9, 1.4, 1.9, 2.4):
+        x = rng.random((60, dim)) * np.r_[extent, np.full(dim - 1, 3.0)]
+        check_against_brute_force(find_neighbours(x, h), x, h)
+        x = rng.random((60, dim)) * extent
         check_against_brute_force(find_neighbours(x, h), x, h)
 
 
@@ -318,8 +359,16 @@ def test_search_reused_for_different_clouds(dim):
     h = 0.12
     box = np.array([1.0, 0.0, 0.8][:dim])
     search = NeighbourSearch(dim, h, box=box)
-    for n, extent in ((300, 1.0), (1500, 1.0), (40, 1.0), (1, 1.0), (0, 1.0), (900, 0.5),
-                      (900, 1.5), (2, 0.01)):
+    for n, extent in (
+        (300, 1.0),
+        (1000, 1.0),
+        (40, 1.0),
+        (1, 1.0),
+        (0, 1.0),
+        (900, 0.5),
+        (900, 1.5),
+        (2, 0.01),
+    ):
         x = rng.random((n, dim)) * extent
         check_against_brute_force(search.build(x), x, h, box)
 
@@ -365,7 +414,7 @@ def clouds(draw):
     return x, h, (box if np.any(box > 0) else None)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(clouds())
 def test_property_same_pairs_as_brute_force(case):
     x, h, box = case

@@ -13,6 +13,13 @@ Python API::
 
 __version__ = "0.1.0"
 
+import os as _os
+
+# Numba's OpenMP threads spin while they wait; on a shared machine (or with more threads
+# than free cores) that made 2 threads up to 10x slower than 1 (measured). Passive waiting
+# costs microseconds per parallel region, negligible against a step. Users may override.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 from .io.case import Case  # noqa: E402
 
 

@@ -178,6 +178,14 @@ class Simulation:
                 i = int(np.argmax(out))
                 raise SimulationError(self._where("a fluid particle left the domain", i))
         sol = s.solids
+        for k in sol.body_indices():
+            state = np.concatenate([sol.center[k], sol.velocity[k], [sol.angle[k], sol.omega[k]]])
+            if not np.all(np.isfinite(state)):
+                raise SimulationError(
+                    f"unstable at t = {self.t:.6g} s (step {self.step_count}): body "
+                    f"'{sol.names[k]}' has a non-finite position or velocity "
+                    f"(center {sol.center[k]}, velocity {sol.velocity[k]}, ω {sol.omega[k]}). "
+                    "The last good state is in the latest checkpoint.")
         if self.step_count % 10 == 0:
             for k in sol.body_indices():
                 shp = sol.shapes[k]
