@@ -82,7 +82,7 @@ def test_good_case_resolves_with_defaults():
         "seed": 12345,
         "ghost_layers": 3,
         "resort_interval": 20,
-        "wall_pressure_solid_neighbours": True,
+        "wall_pressure_solid_neighbours": False,
     }
     assert r["contact"] == {"enabled": True, "range": 1.0, "stiffness": 0.0}
     assert r["output"] == {
