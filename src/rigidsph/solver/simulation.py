@@ -50,8 +50,9 @@ def _make_contact(system: ParticleSystem):
             continue
         walls.append((a, lower[a], 1.0))
         walls.append((a, upper[a], -1.0))
-    # wall-curve particles (solids that are walls but not box sides) for generic gaps
-    curve_pts = system.x[system.nf:][sol.kind[system.solid[system.nf:]] == bd.WALL]
+    # particles of wall curves (not the box sides, which are handled exactly) for generic gaps
+    curve_ids = [s for s in range(sol.n) if sol.kind[s] == bd.WALL and sol.names[s] != "walls"]
+    curve_pts = system.x[system.nf:][np.isin(system.solid[system.nf:], curve_ids)]
 
     def gap_fn(q):
         shp = sol.shapes[q]
