@@ -28,8 +28,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("rigidsph_validation_fluid",
-                                               ROOT / "validation" / "fluid.py")
+_spec = importlib.util.spec_from_file_location(
+    "rigidsph_validation_fluid", ROOT / "validation" / "fluid.py"
+)
 V = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = V
 _spec.loader.exec_module(V)
@@ -91,11 +92,11 @@ def test_highpass_filter():
 
 
 def test_exact_solutions():
-    """The series are the right ones: the Poiseuille series vanishes at t = 0 (the flow starts
-    from rest, up to the truncation) and tends to F y (L − y)/(2ν) with peak 2.5e-5 m/s; the Couette series is 0 in
-    the bulk at t = 1e-4 s (diffusion length √(νt) = L/100), V0 at the plate and V0 y/L at
-    t = 10 s; the EOS-consistent hydrostatic pressure differs from ρ0 g (H − y) by ≤ 0.2 % in
-    the bundled tank (g H/(2c²) = 0.2 %)."""
+    """The series are the right ones: the Poiseuille series vanishes at t = 0 (the flow
+    starts from rest; up to the truncation) and tends to F y (L − y)/(2ν) with peak 2.5e-5 m/s;
+    the Couette series is 0 in the bulk at t = 1e-4 s (diffusion length √(νt) = L/100), V0 at
+    the plate and V0 y/L at t = 10 s; the EOS-consistent hydrostatic pressure differs from
+    ρ0 g (H − y) by ≤ 0.2 % in the bundled tank (g H/(2c²) = 0.2 %)."""
     L, nu, F, V0 = 1e-3, 1e-6, 2e-4, 2.5e-5
     y = np.linspace(0.0, L, 101)
     # t = 0 is the worst case of the truncation (tail bound 1e-11 m/s = 4e-7 peak)
@@ -120,11 +121,11 @@ def test_hydrostatic_single_layer_stays_at_rest(record_property):
     at rest consistent with the EOS) and the linear ρ0 g (H − y); errors are relative to the
     bottom pressure ρ0 g H (a pointwise relative error is meaningless at the top, where P → 0).
 
-    Asserted here: max |V| < 1e-3 c at every record (measured 4.7e-6 m/s = 1e-6 c), no fluid
+    Asserted here: max |V| < 1e-3 c at every record (measured 4.7e-6 m/s ≈ 1e-6 c), no fluid
     particle outside the tank, and the pressure PROFILE within 1 % once its uniform offset is
-    removed, at fluid and at wall particles, for both references (measured 7e-6 against the
-    exact law; against the linear law the profile error is its 0.2 % EOS curvature). The
-    absolute level drifts: see the next test.
+    removed, at fluid and at wall particles, for both references (measured 5.1e-5 against the
+    exact law; 1.2e-3 against the linear law, which is the law's own EOS curvature
+    ρ0 g² (H − y)²/(2c²)). The absolute level drifts: see the next test.
     """
     o = hydrostatic("single_layer")
     assert o["failed"] is None, o["failed"]
@@ -145,29 +146,42 @@ def test_hydrostatic_single_layer_stays_at_rest(record_property):
     assert lin_shape < TARGET_HYDRO
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the mean pressure drifts linearly, -4.2 Pa/s at dx = 5e-4: max |P - P_ref|/(rho g H) reaches "
-    "1 % after ~9500 steps and 2.1 % after 20 000 (a steady spurious current of |V| ~ 5e-6 m/s "
-    "with a uniform non-zero discrete divergence, 1.7e-4 1/s: the B-corrected continuity "
-    "equation is not conservative and a uniform density change meets no restoring pressure "
-    "gradient; drift rate falls ~8x per halving of dx). See docs/validation.md."))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "the mean pressure drifts linearly, -4.23 Pa/s (-4.3 % of rho g H per s) at "
+        "dx = 5e-4: max |P - P_ref|/(rho g H) passes 1 % after ~9500 steps and is 2.13 % "
+        "after 20 000 (the profile is right to 5e-5). Cause: a steady spurious current "
+        "(|V| ~ 5e-6 m/s) whose discrete divergence has a uniform mean of 1.66e-4 1/s -- the "
+        "B-corrected continuity equation is not conservative (sum of omega div V != 0 with "
+        "V = 0 on the walls) and a uniform density change meets no restoring pressure "
+        "gradient. The rate falls ~6-10x per halving of dx (40^2: 0.35 % after 0.5 s). "
+        "See docs/validation.md."
+    ),
+)
 def test_hydrostatic_single_layer_pressure_level(record_property):
     """Same run as above: P within 1 % of ρ0 g H of the EOS-consistent law AND of the linear
     law ρ0 g (H − y), at fluid and at wall particles, at every record up to 20 000 steps."""
     o = hydrostatic("single_layer")
     assert o["failed"] is None, o["failed"]
-    worst = {k: max(h[k] for h in o["history"]) for k in
-             ("err_exact_fluid", "err_exact_solid", "err_linear_fluid", "err_linear_solid")}
+    worst = {
+        k: max(h[k] for h in o["history"])
+        for k in ("err_exact_fluid", "err_exact_solid", "err_linear_fluid", "err_linear_solid")
+    }
     for k, v in worst.items():
         _report(record_property, f"hydrostatic_single_layer_{k}", v)
     assert max(worst.values()) <= TARGET_HYDRO
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "static-ghost hydrostatic tank blows up: the ghost pressure in the tank corners grows "
-    "~x2 per step from step ~15 (ghost density from the modified continuity equation with the "
-    "corner ghosts' one-sided B), density band exceeded at step 53; without the modified "
-    "continuity it survives to step ~6700. See docs/validation.md."))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "static-ghost hydrostatic tank is unstable: the mean fluid pressure grows exponentially "
+        "(x10 per ~1000 steps, the ghost pressures do not follow), the density band is exceeded at "
+        "step 5969 (10^2: 4293; without the modified continuity, a non-uniform mode, at 6745). "
+        "See docs/validation.md."
+    ),
+)
 def test_hydrostatic_static_ghost_runs(record_property):
     """The static-ghost baseline on the same tank, 20 000 steps: it must run stably (|V| <
     1e-3 c, fluid inside the tank); its pressure errors are recorded, not asserted."""
@@ -175,8 +189,7 @@ def test_hydrostatic_static_ghost_runs(record_property):
     _report(record_property, "hydrostatic_static_ghost_steps", o["steps"])
     if o["history"]:
         h = o["history"][-1]
-        _report(record_property, "hydrostatic_static_ghost_err_exact_fluid",
-                h["err_exact_fluid"])
+        _report(record_property, "hydrostatic_static_ghost_err_exact_fluid", h["err_exact_fluid"])
     assert o["failed"] is None, o["failed"]
     assert o["steps"] == HYDRO_STEPS
     assert max(h["max_speed"] for h in o["history"]) < 1e-3 * o["sound_speed"]
@@ -236,9 +249,11 @@ def test_taylor_green_decay(record_property):
     """Periodic Taylor–Green vortex, Re = 100, 50 × 50 particles (bundled case, shifting
     β = 0.1), t = 0 … 2 s (~4200 steps, ~20–40 s). Reference: the velocity amplitude decays as
     exp(−8π²νt/L²). Measured at every 0.05 s: max_i |V_i| against U0 exp(−8π²νt/L²), U0 = 1
-    (the brief's measure; measured worst 0.85 %, +0.84 % at t = 2), and the least-squares
-    amplitude of the exact mode (insensitive to which particles sample the peak; measured
-    worst ≈ 0.5 %). Target 2 % for both."""
+    (the brief's measure; measured worst 0.64 %, at t = 2), and the least-squares amplitude of
+    the exact mode (insensitive to which particles sample the peak; measured worst 0.63 %).
+    Target 2 % for both. The error grows about linearly in time: the decay is slightly too
+    slow.
+    """
     o = V.run_tgv(50, t_end=2.0, sample=0.05)
     assert o["failed"] is None, o["failed"]
     assert o["t_reached"] == pytest.approx(2.0)
@@ -259,8 +274,9 @@ def test_modified_continuity_reduces_pressure_noise(record_property):
     over the fluid particles within h of particle i (``highpass_pressure``: zero for linear
     fields, passes 96 % of the checkerboard, ≤ 9 % of λ ≥ 10 δ), at t = 0.02 s (325 steps).
     The factor RMS(without)/RMS(with the modified continuity equation, METHOD §5) must be
-    ≥ 2 (measured 11.6; 3.6 already at t = 0.002 s: without the term the noise grows
-    ~linearly in time, with it it levels off at ~1 % of the smooth pressure's RMS).
+    ≥ 2 (measured 11.4; 2.5 already at the first sample, t = 0.002 s: without the term the
+    noise keeps growing, with it it levels off below 1 % of the RMS of P − mean(P), 0.93 Pa).
+    The study (docs/validation.md) gives 20.3 at dx = 1.25e-4.
     """
     on, off = noise(True), noise(False)
     assert on["failed"] is None, on["failed"]

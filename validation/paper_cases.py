@@ -272,7 +272,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.cmd == "run":
         defaults = {"A": [2.5e-4], "B": [2e-4], "B1": [2e-4], "C": [2.5e-4]}
-        for dx in a.dx or defaults[a.case]:
+        single = a.dx if a.dx is not None else ([] if a.ghost else defaults[a.case])
+        for dx in single:
             do_run(a.case, dx, a.end, False, a.threads)
         for dx in a.ghost:
             do_run(a.case, dx, a.end, True, a.threads)
