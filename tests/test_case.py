@@ -84,7 +84,7 @@ def test_good_case_resolves_with_defaults():
         "resort_interval": 20,
         "wall_pressure_solid_neighbours": False,
     }
-    assert r["contact"] == {"enabled": True, "range": 1.0, "stiffness": 0.0}
+    assert r["contact"] == {"enabled": True, "range": 3.0, "stiffness": 0.0}
     assert r["output"] == {
         "interval": 0.05 / 200,
         "snapshot_interval": 0.05 / 20,

@@ -1079,7 +1079,7 @@ def _resolve_contact(data: dict) -> dict:
     t = _Table(data.get("contact"), "contact", SCHEMA["contact"])
     return {
         "enabled": _as_bool(t.raw("enabled", True), t.key("enabled")),
-        "range": _as_float(t.raw("range", 1.0), t.key("range"), "multiple of dx", gt=0.0),
+        "range": _as_float(t.raw("range", 3.0), t.key("range"), "multiple of dx", gt=0.0),
         "stiffness": _as_float(
             t.raw("stiffness", 0.0), t.key("stiffness"), "N/m per unit depth; 0 = automatic", ge=0.0
         ),

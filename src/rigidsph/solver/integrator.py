@@ -272,8 +272,6 @@ class Stepper:
         sol.accel[free] = A2[free]
         sol.alpha[free] = al2[free]
         moving = np.nonzero(sol.kind != bd.WALL)[0]
-        if pr.boundary == "static_ghost":
-            pass
         sol.apply_prescribed(t + dt)
         for k in moving:
             if sol.kind[k] == bd.FIXED:

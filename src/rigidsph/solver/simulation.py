@@ -266,7 +266,8 @@ class Simulation:
     def advance(self, t_target: float, check: bool = True, max_steps: int | None = None) -> None:
         """Step (without writing outputs) until t reaches ``t_target`` exactly or max_steps."""
         k = 0
-        while self.t < t_target - 1e-12 * max(t_target, 1e-30):
+        tol = 1e-12 * t_target if math.isfinite(t_target) else 0.0
+        while self.t < t_target - tol:
             dt = min(self.dt(), t_target - self.t)
             if (self.step_count % self.system.params.resort_interval) == 0:
                 self.system.resort()

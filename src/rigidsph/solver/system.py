@@ -129,7 +129,7 @@ def _params_from_case(r: dict) -> Params:
         lower=lower,
         upper=upper,
         contact_enabled=bool(con.get("enabled", True)),
-        contact_eps=float(con.get("range", 1.0)) * dx,
+        contact_eps=float(con.get("range", 3.0)) * dx,
         contact_k=float(con.get("stiffness", 0.0)),
         wall_pressure_solid_neighbours=bool(num.get("wall_pressure_solid_neighbours", False)),
     )
@@ -260,10 +260,12 @@ def build_system(r: dict) -> ParticleSystem:
                   ds=ds, body_x=body_x, body_n=body_n, wall_v=wall_v, accel=np.zeros((n, dim)))
     system = ParticleSystem(pr, nf, arrays, solids)
     if pr.contact_enabled and pr.contact_k <= 0.0:
-        # automatic stiffness: buoyant weight / ε (METHOD §7)
+        # automatic stiffness: 10 × buoyant weight / ε (METHOD §7: "of the order of the
+        # buoyant weight over ε"; 1× let the case-A disk reach the bottom wall)
         gmag = float(np.linalg.norm(pr.gravity))
         system.contact_k = np.where(
-            kind == bd.FREE, np.abs(solids.mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
+            kind == bd.FREE,
+            10.0 * np.abs(solids.mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
     else:
         system.contact_k = np.full(S, pr.contact_k)
     system.resort()
