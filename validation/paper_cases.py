@@ -178,9 +178,12 @@ def report_b(lines: list[str]) -> None:
         if not (out / "run.json").exists():
             continue
         hist, info = _load(out)
-        for name, d in hist.items():
+        # the leading disk (released 2 cm below the other, so it settles as if alone)
+        name = min(hist, key=lambda k: hist[k]["y"][0])
+        for d in (hist[name],):
             m = d["time"] > 0.5 * d["time"][-1]
-            lines.append(f"Single case-B disk alone (`{out.relative_to(ROOT)}`, body `{name}`): "
+            lines.append(f"Single case-B disk (`{out.relative_to(ROOT)}`, body `{name}`, "
+                         "released 2 cm = 10 radii below the other disk): "
                          f"terminal speed {-np.mean(d['vy'][m]):.4f} m/s over "
                          f"t > {0.5 * d['time'][-1]:.2f} s (paper's peak settling speed of the "
                          "pair ≈ 0.048 m/s).")
