@@ -31,8 +31,9 @@ def _child(dx: float, steps: int) -> dict:
     from rigidsph.io.case import Case
     from rigidsph.solver.simulation import Simulation
 
-    case = Case.from_toml(ROOT / "cases" / "single_disk.toml",
-                          overrides={"resolution.dx": dx, "time.end": 1.0})
+    case = Case.from_toml(
+        ROOT / "cases" / "single_disk.toml", overrides={"resolution.dx": dx, "time.end": 1.0}
+    )
     import rigidsph.solver.integrator  # noqa: F401  (imports and JIT caches before the baseline)
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -79,17 +80,25 @@ def main(argv=None) -> int:
     for dx in a.dx:
         for th in a.threads:
             env = dict(os.environ, NUMBA_NUM_THREADS=str(th))
-            out = subprocess.run([sys.executable, __file__, "--child", "--dx", str(dx),
-                                  "--steps", str(a.steps)], env=env, capture_output=True,
-                                 text=True, check=True)
+            out = subprocess.run(
+                [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(a.steps)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             r = json.loads(out.stdout.strip().splitlines()[-1])
             results.append(r)
-            ph = ", ".join(f"{k} {1e3 * v:.1f}" for k, v in
-                           sorted(r["phase_seconds_per_step"].items(), key=lambda kv: -kv[1]))
-            print(f"N={r['particles']:>7d} threads={th}  {r['particle_steps_per_second']:.3g} "
-                  f"particle-steps/s  {r['pair_interactions_per_second']:.3g} pairs/s  "
-                  f"{r['peak_rss_bytes_per_particle']:.0f} B/particle  [ms/step: {ph}]",
-                  flush=True)
+            ph = ", ".join(
+                f"{k} {1e3 * v:.1f}"
+                for k, v in sorted(r["phase_seconds_per_step"].items(), key=lambda kv: -kv[1])
+            )
+            print(
+                f"N={r['particles']:>7d} threads={th}  {r['particle_steps_per_second']:.3g} "
+                f"particle-steps/s  {r['pair_interactions_per_second']:.3g} pairs/s  "
+                f"{r['peak_rss_bytes_per_particle']:.0f} B/particle  [ms/step: {ph}]",
+                flush=True,
+            )
     if a.json:
         a.json.write_text(json.dumps(results, indent=2))
     return 0

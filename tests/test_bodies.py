@@ -7,7 +7,7 @@
 * Mass and inertia of disk, ellipse and polygon bodies are ρ·area and ρ·polar moment.
 * Fluid particles never enter a falling body.
 * Prescribed motion is followed exactly.
-* Case A (Glowinski's settling disk) at dx = 2.5e-4: v_y(0.235 s) within 5 % (slow).
+* Case A (Glowinski's settling disk) at dx = 2.5e-4: v_y(0.235 s) within 5 % (runs in CI).
 
 All runs are small (≲ 2000 particles) and use ONE Numba thread: the machine is shared, and with
 other jobs running a 2-thread run of a small case is several times slower than a 1-thread one.
@@ -390,7 +390,6 @@ def test_prescribed_motion_is_followed_exactly(kind):
 GLOWINSKI_V_0235 = -0.0535
 
 
-@pytest.mark.slow
 def test_case_a_settling_velocity_quick():
     """Paper case A (METHOD §9) at the coarse default dx = 2.5e-4 (diameter/dx = 10), to
     t = 0.235 s on one thread: v_y within 5 % of Glowinski's −0.0535 m/s (measured −0.0548,

@@ -287,3 +287,23 @@ def test_modified_continuity_reduces_pressure_noise(record_property):
     _report(record_property, "noise_factor_history", [round(f, 2) for f in factors])
     _report(record_property, "noise_factor", factors[-1])
     assert factors[-1] >= 2.0
+
+
+def test_hydrostatic_single_layer_finer_tank(record_property):
+    """The same tank at 40 × 40 particles (dx = 2.5e-4), 20 000 steps: the drift of the
+    pressure level documented above falls with resolution, and here P is within 1 % of ρ0 g H
+    of both the EOS-consistent and the linear law ρ0 g (H − y), at fluid AND wall particles,
+    with |V| < 1e-3 c and no fluid particle outside the tank (the issue's targets)."""
+    o = V.run_hydrostatic(40, "single_layer", n_steps=HYDRO_STEPS)
+    assert o["failed"] is None, o["failed"]
+    worst = {
+        k: max(h[k] for h in o["history"])
+        for k in ("err_exact_fluid", "err_exact_solid", "err_linear_fluid", "err_linear_solid")
+    }
+    for k, v in worst.items():
+        _report(record_property, f"hydrostatic_40_{k}", v)
+    assert max(worst.values()) <= TARGET_HYDRO
+    vmax = max(h["max_speed"] for h in o["history"])
+    _report(record_property, "hydrostatic_40_max_speed_m_s", vmax)
+    assert vmax < 1e-3 * o["sound_speed"]
+    assert all(h["inside"] for h in o["history"])

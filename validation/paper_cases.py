@@ -25,10 +25,42 @@ RUNS = ROOT / "runs" / "paper"
 DOCS = ROOT / "docs" / "validation"
 
 # Glowinski et al. (2001) as re-plotted in the paper (METHOD §9)
-REF_T = np.array([0.012, 0.043, 0.077, 0.122, 0.157, 0.235, 0.311, 0.421, 0.523, 0.623, 0.666,
-                  0.702, 0.728, 0.744])
-REF_V = np.array([-0.0102, -0.0259, -0.0374, -0.0465, -0.0499, -0.0535, -0.0549, -0.0552,
-                  -0.0558, -0.0556, -0.0550, -0.0533, -0.0474, -0.0395])
+REF_T = np.array(
+    [
+        0.012,
+        0.043,
+        0.077,
+        0.122,
+        0.157,
+        0.235,
+        0.311,
+        0.421,
+        0.523,
+        0.623,
+        0.666,
+        0.702,
+        0.728,
+        0.744,
+    ]
+)
+REF_V = np.array(
+    [
+        -0.0102,
+        -0.0259,
+        -0.0374,
+        -0.0465,
+        -0.0499,
+        -0.0535,
+        -0.0549,
+        -0.0552,
+        -0.0558,
+        -0.0556,
+        -0.0550,
+        -0.0533,
+        -0.0474,
+        -0.0395,
+    ]
+)
 V_TERMINAL = 0.0554
 
 CASES = {"A": "single_disk.toml", "B": "dkt.toml", "C": "obstacle.toml", "B1": "dkt.toml"}
@@ -54,7 +86,8 @@ def do_run(case: str, dx: float, end: float | None, ghost: bool, threads: int | 
     if run_json.exists():
         info = json.loads(run_json.read_text())
         done = info.get("time", 0) >= info["case"]["time"]["end"] - 1e-9 and (
-            end is None or abs(info["case"]["time"]["end"] - end) < 1e-12)
+            end is None or abs(info["case"]["time"]["end"] - end) < 1e-12
+        )
     if done:
         print(f"{out}: finished already")
         return
@@ -102,8 +135,14 @@ def _pressure_plot(out: Path, t: float, png: Path, title: str) -> float | None:
     fluid = m.point_data["solid"] < 0
     fig, ax = plt.subplots(figsize=(3.2, 8))
     lim = np.percentile(np.abs(p[fluid]), 99.5)
-    tc = ax.tricontourf(x[fluid, 0], x[fluid, 1], p[fluid], levels=np.linspace(-lim, lim, 31),
-                        cmap="RdBu_r", extend="both")
+    tc = ax.tricontourf(
+        x[fluid, 0],
+        x[fluid, 1],
+        p[fluid],
+        levels=np.linspace(-lim, lim, 31),
+        cmap="RdBu_r",
+        extend="both",
+    )
     ax.plot(x[~fluid, 0], x[~fluid, 1], "k.", ms=0.6)
     ax.set_aspect("equal")
     ax.set_title(f"{title}\nP (Pa) at t = {ts:.3f} s", fontsize=8)
@@ -120,19 +159,25 @@ def report_a(lines: list[str]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = sorted([p for p in RUNS.glob("A_*") if (p / "run.json").exists()],
-                  key=lambda p: (p.name.endswith("ghost"), int(p.name.split("_")[1])))
+    runs = sorted(
+        [p for p in RUNS.glob("A_*") if (p / "run.json").exists()],
+        key=lambda p: (p.name.endswith("ghost"), int(p.name.split("_")[1])),
+    )
     if not runs:
         return
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(REF_T, REF_V, "ko", label="Glowinski et al. (FEM), re-plotted in the paper")
-    lines += ["### Case A — one disk settling in a closed channel", "",
-              "Parameters: METHOD §9 A (`cases/single_disk.toml`). Reference: Glowinski's "
-              "v(t) as re-plotted in the paper; terminal velocity 0.0554 m/s.", "",
-              "| run | δ (m) | D/δ | method | particles | v(0.235 s) (m/s) | error vs ref | "
-              "v_terminal (m/s) | error vs 0.0554 | t₉₅ (s) | RMS error vs curve (t ≤ 0.65 s) | "
-              "wall time |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "### Case A — one disk settling in a closed channel",
+        "",
+        "Parameters: METHOD §9 A (`cases/single_disk.toml`). Reference: Glowinski's "
+        "v(t) as re-plotted in the paper; terminal velocity 0.0554 m/s.",
+        "",
+        "| run | δ (m) | D/δ | method | particles | v(0.235 s) (m/s) | error vs ref | "
+        "v_terminal (m/s) | error vs 0.0554 | t₉₅ (s) | RMS error vs curve (t ≤ 0.65 s) | "
+        "wall time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for out in runs:
         hist, info = _load(out)
         d = hist["disk"]
@@ -150,11 +195,16 @@ def report_a(lines: list[str]) -> None:
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
             f"{info['particles']} | {v235:.5f} | {100 * (v235 / -0.0535 - 1):+.2f} % | "
             f"{vterm:.5f} | {100 * (vterm / V_TERMINAL - 1):+.2f} % | {t95:.3f} | "
-            f"{rms:.2e} | {info['wall_time_s'] / 60:.1f} min |")
+            f"{rms:.2e} | {info['wall_time_s'] / 60:.1f} min |"
+        )
         ax.plot(t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({method})")
         if method == "single_layer" and t[-1] >= 0.63:
-            _pressure_plot(out, 0.64, DOCS / f"paper_A_pressure_{1 / dx:.0f}.png",
-                           f"case A, δ = 1/{1 / dx:.0f} m")
+            _pressure_plot(
+                out,
+                0.64,
+                DOCS / f"paper_A_pressure_{1 / dx:.0f}.png",
+                f"case A, δ = 1/{1 / dx:.0f} m",
+            )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("v_y (m/s)")
     ax.legend(fontsize=7)
@@ -182,11 +232,13 @@ def report_b(lines: list[str]) -> None:
         name = min(hist, key=lambda k: hist[k]["y"][0])
         for d in (hist[name],):
             m = d["time"] > 0.5 * d["time"][-1]
-            lines.append(f"Single case-B disk (`{out.relative_to(ROOT)}`, body `{name}`, "
-                         "released 2 cm = 10 radii below the other disk): "
-                         f"terminal speed {-np.mean(d['vy'][m]):.4f} m/s over "
-                         f"t > {0.5 * d['time'][-1]:.2f} s (paper's peak settling speed of the "
-                         "pair ≈ 0.048 m/s).")
+            lines.append(
+                f"Single case-B disk (`{out.relative_to(ROOT)}`, body `{name}`, "
+                "released 2 cm = 10 radii below the other disk): "
+                f"terminal speed {-np.mean(d['vy'][m]):.4f} m/s over "
+                f"t > {0.5 * d['time'][-1]:.2f} s (paper's peak settling speed of the "
+                "pair ≈ 0.048 m/s)."
+            )
             break
         lines.append("")
     for out in sorted(RUNS.glob("B_*")):
@@ -199,16 +251,22 @@ def report_b(lines: list[str]) -> None:
         k = int(np.argmin(gap))
         swap = np.nonzero(up["y"] < lo["y"])[0]
         vmax = float(max(-lo["vy"].min(), -up["vy"].min()))
-        lines += [f"### Case B — drafting, kissing, tumbling (`{out.relative_to(ROOT)}`)", "",
-                  f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
-                  f"wall time {info['wall_time_s'] / 60:.1f} min.", "",
-                  "| quantity | rigidsph | paper |", "|---|---|---|",
-                  f"| peak settling speed | {vmax:.4f} m/s | ≈ 0.048 m/s |",
-                  f"| minimum gap (kissing) | {gap[k]:.2e} m at t = {t[k]:.3f} s | kissing "
-                  "from ≈ 0.3 s |",
-                  f"| disks swap (tumbling) | "
-                  f"{'t = %.3f s' % t[swap[0]] if swap.size else 'not within the run'} | "
-                  "between ≈ 0.75 and 0.95 s |", ""]
+        lines += [
+            f"### Case B — drafting, kissing, tumbling (`{out.relative_to(ROOT)}`)",
+            "",
+            f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
+            f"wall time {info['wall_time_s'] / 60:.1f} min.",
+            "",
+            "| quantity | rigidsph | paper |",
+            "|---|---|---|",
+            f"| peak settling speed | {vmax:.4f} m/s | ≈ 0.048 m/s |",
+            f"| minimum gap (kissing) | {gap[k]:.2e} m at t = {t[k]:.3f} s | kissing "
+            "from ≈ 0.3 s |",
+            f"| disks swap (tumbling) | "
+            f"{f't = {t[swap[0]]:.3f} s' if swap.size else 'not within the run'} | "
+            "between ≈ 0.75 and 0.95 s |",
+            "",
+        ]
         fig, axs = plt.subplots(2, 2, figsize=(8, 5.5), sharex=True)
         for d, nm in ((lo, "lower (leading)"), (up, "upper (trailing)")):
             for ax, key in zip(axs.ravel(), ("x", "y", "vx", "vy"), strict=True):
@@ -240,8 +298,9 @@ def report_c(lines: list[str]) -> None:
         hist, info = _load(out)
         d = hist["disk"]
         fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
-        for ax, key, lab in zip(axs, ("vy", "vx", "omega"), ("v_y (m/s)", "v_x (m/s)",
-                                                            "ω (rad/s)"), strict=True):
+        for ax, key, lab in zip(
+            axs, ("vy", "vx", "omega"), ("v_y (m/s)", "v_x (m/s)", "ω (rad/s)"), strict=True
+        ):
             ax.plot(d["time"], d[key])
             ax.set_ylabel(lab)
             ax.grid(alpha=0.3)
@@ -250,20 +309,25 @@ def report_c(lines: list[str]) -> None:
         fig.savefig(DOCS / "paper_C_velocity.png", dpi=130)
         plt.close(fig)
         k = int(np.argmax(np.abs(d["vx"])))
-        lines += [f"### Case C — disk past an obstacle (`{out.relative_to(ROOT)}`)", "",
-                  f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
-                  f"wall time {info['wall_time_s'] / 60:.1f} min. Largest |v_x| = "
-                  f"{abs(d['vx'][k]):.4f} m/s at t = {d['time'][k]:.3f} s; largest |ω| = "
-                  f"{np.abs(d['omega']).max():.2f} rad/s.", "",
-                  "![case C](validation/paper_C_velocity.png)"]
+        lines += [
+            f"### Case C — disk past an obstacle (`{out.relative_to(ROOT)}`)",
+            "",
+            f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
+            f"wall time {info['wall_time_s'] / 60:.1f} min. Largest |v_x| = "
+            f"{abs(d['vx'][k]):.4f} m/s at t = {d['time'][k]:.3f} s; largest |ω| = "
+            f"{np.abs(d['omega']).max():.2f} rad/s.",
+            "",
+            "![case C](validation/paper_C_velocity.png)",
+        ]
         if _pressure_plot(out, 0.34, DOCS / "paper_C_pressure_34.png", "case C") is not None:
             lines.append("![case C pressure](validation/paper_C_pressure_34.png)")
         lines.append("")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("case", choices=sorted(CASES))
@@ -282,10 +346,14 @@ def main(argv=None) -> int:
             do_run(a.case, dx, a.end, True, a.threads)
         return 0
     DOCS.mkdir(parents=True, exist_ok=True)
-    lines = ["## Rigid bodies and the paper's cases", "",
-             "Produced by `python validation/paper_cases.py report` from the runs named in "
-             "each table (each made by `python validation/paper_cases.py run ...`, see "
-             "docs/validation.md).", ""]
+    lines = [
+        "## Rigid bodies and the paper's cases",
+        "",
+        "Produced by `python validation/paper_cases.py report` from the runs named in "
+        "each table (each made by `python validation/paper_cases.py run ...`, see "
+        "docs/validation.md).",
+        "",
+    ]
     report_a(lines)
     report_b(lines)
     report_c(lines)

@@ -76,8 +76,21 @@ class _Prepared:
         self.flag = np.zeros(n, dtype=np.int8)
         t = symmetric_tables(d)
         nl = self.nl
-        correction_kernel(0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, self.vol, *t,
-                          want_bhat, self.B, self.Bhat, self.flag)
+        correction_kernel(
+            0,
+            n,
+            nl.start,
+            nl.nbr,
+            nl.dx,
+            nl.r,
+            nl.dw,
+            self.vol,
+            *t,
+            want_bhat,
+            self.B,
+            self.Bhat,
+            self.flag,
+        )
         self._check(FLAG_B, "the first-derivative correction B")
         if want_bhat:
             self._check(FLAG_BHAT, "the second-derivative correction B̂")
@@ -103,8 +116,7 @@ class _Prepared:
     def grad(self, fs):
         nl = self.nl
         g = np.empty((self.n, fs.shape[1], self.d))
-        gradient_kernel(0, self.n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, self.vol, self.B,
-                        fs, g)
+        gradient_kernel(0, self.n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, self.vol, self.B, fs, g)
         return g
 
 

@@ -201,8 +201,27 @@ def _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e,
 
 
 @njit(cache=True, parallel=True)
-def correction_kernel(lo, hi, start, nbr, dx, r, dw, vol, idx2, map2, mult2, idx3, map3,
-                      idx4, map4, want_bhat, B, Bhat, flag):
+def correction_kernel(
+    lo,
+    hi,
+    start,
+    nbr,
+    dx,
+    r,
+    dw,
+    vol,
+    idx2,
+    map2,
+    mult2,
+    idx3,
+    map3,
+    idx4,
+    map4,
+    want_bhat,
+    B,
+    Bhat,
+    flag,
+):
     """B_i and (if want_bhat) B̂_i for i in [lo, hi) from one neighbour loop (METHOD §3)."""
     d = dx.shape[1]
     n2 = idx2.shape[0]
@@ -225,8 +244,9 @@ def correction_kernel(lo, hi, start, nbr, dx, r, dw, vol, idx2, map2, mult2, idx
             if d == 2:
                 _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4)
             else:
-                _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e,
-                                    m, q3, t3, a4)
+                _accumulate_generic(
+                    i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4
+                )
             det = _invert_sym(m, binv, d)
             f = 0
             if not (abs(det) > SINGULAR_DET):

@@ -149,8 +149,9 @@ def _gather_sorted(x, order, box, xs):
 
 
 @njit(cache=True, parallel=True)
-def _pair_pass(x, xs, cell, cell_start, order, nc, sub, box, h, fill_mode, start, nbr, dxp, rp,
-               dwp):
+def _pair_pass(
+    x, xs, cell, cell_start, order, nc, sub, box, h, fill_mode, start, nbr, dxp, rp, dwp
+):
     """Count (fill_mode=False) or store (True) the pairs of every particle.
 
     Candidates are read from ``xs``, the positions in cell order, so the inner loop streams
@@ -272,8 +273,23 @@ class NeighbourSearch:
         dummy_f = np.empty((0, self.dim))
         dummy_1 = np.empty(0)
         _gather_sorted(x, self._order, self.box, self._xs)
-        _pair_pass(x, self._xs, self._cell, cell_start, self._order, nc, sub, self.box, self.h,
-                   False, start, dummy_i, dummy_f, dummy_1, dummy_1)
+        _pair_pass(
+            x,
+            self._xs,
+            self._cell,
+            cell_start,
+            self._order,
+            nc,
+            sub,
+            self.box,
+            self.h,
+            False,
+            start,
+            dummy_i,
+            dummy_f,
+            dummy_1,
+            dummy_1,
+        )
         np.cumsum(start, out=start)
         npairs = int(start[-1])
         if npairs > self._cap or self._cap == 0:  # also allocate when there are no pairs
@@ -285,8 +301,23 @@ class NeighbourSearch:
             self._cap = cap
         nbr, dxp = self._nbr[:npairs], self._dx[:npairs]
         rp, dwp = self._r[:npairs], self._dw[:npairs]
-        _pair_pass(x, self._xs, self._cell, cell_start, self._order, nc, sub, self.box, self.h,
-                   True, start, nbr, dxp, rp, dwp)
+        _pair_pass(
+            x,
+            self._xs,
+            self._cell,
+            cell_start,
+            self._order,
+            nc,
+            sub,
+            self.box,
+            self.h,
+            True,
+            start,
+            nbr,
+            dxp,
+            rp,
+            dwp,
+        )
         return NeighbourList(start, nbr, dxp, rp, dwp, self.h, self._order)
 
 

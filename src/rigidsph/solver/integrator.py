@@ -157,26 +157,75 @@ class Stepper:
         K.velocity_pass_kernel(0, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, self.lapv)
         t0 = tm.add("velocity_pass", t0)
         if pr.boundary == "single_layer" and n > nf:
-            K.wall_pressure_kernel(nf, n, nf, *args, self.B, pr.h, self.lapv, s.rho, s.p,
-                                   s.normal, s.accel, pr.mu, pr.geff,
-                                   pr.wall_pressure_solid_neighbours, pr.rho0, pr.p0,
-                                   pr.c * pr.c, self.p_out, self.rho_out)
+            K.wall_pressure_kernel(
+                nf,
+                n,
+                nf,
+                *args,
+                self.B,
+                pr.h,
+                self.lapv,
+                s.rho,
+                s.p,
+                s.normal,
+                s.accel,
+                pr.mu,
+                pr.geff,
+                pr.wall_pressure_solid_neighbours,
+                pr.rho0,
+                pr.p0,
+                pr.c * pr.c,
+                self.p_out,
+                self.rho_out,
+            )
             s.p[nf:] = self.p_out[nf:]
             s.rho[nf:] = self.rho_out[nf:]
             t0 = tm.add("wall_pressure", t0)
-        K.pressure_pass_kernel(0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp,
-                               self.dcomp)
+        K.pressure_pass_kernel(0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp, self.dcomp)
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
-        K.rates_kernel(0, nf, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
-                       self.dcomp, pr.mu, self.accel_extra, dt, pr.modified_continuity, True,
-                       dv, dr)
+        K.rates_kernel(
+            0,
+            nf,
+            nf,
+            *args,
+            self.B,
+            s.rho,
+            self.gradv,
+            self.gradp,
+            self.lapv,
+            self.dcomp,
+            pr.mu,
+            self.accel_extra,
+            dt,
+            pr.modified_continuity,
+            True,
+            dv,
+            dr,
+        )
         if pr.boundary == "static_ghost" and n > nf:
             # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
             # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
             # compact term of the modified equation made them blow up within 200 steps
-            K.rates_kernel(nf, n, nf, *args, self.B, s.rho, self.gradv, self.gradp, self.lapv,
-                           self.dcomp, pr.mu, self.accel_extra, dt, False, False, dv, dr)
+            K.rates_kernel(
+                nf,
+                n,
+                nf,
+                *args,
+                self.B,
+                s.rho,
+                self.gradv,
+                self.gradp,
+                self.lapv,
+                self.dcomp,
+                pr.mu,
+                self.accel_extra,
+                dt,
+                False,
+                False,
+                dv,
+                dr,
+            )
         t0 = tm.add("continuity", t0)
         self._body_forces(t)
         tm.add("bodies", t0)
@@ -189,13 +238,49 @@ class Stepper:
         if sol.n == 0:
             return
         if pr.boundary == "single_layer":
-            bd.surface_traction_sums(s.nf, s.n, s.solid, s.x, sol.center, s.normal, s.ds, s.p,
-                                     pr.p0, self.gradv, pr.mu, sol.n, self.fp, self.fv, self.tp,
-                                     self.tv)
+            bd.surface_traction_sums(
+                s.nf,
+                s.n,
+                s.solid,
+                s.x,
+                sol.center,
+                s.normal,
+                s.ds,
+                s.p,
+                pr.p0,
+                self.gradv,
+                pr.mu,
+                sol.n,
+                self.fp,
+                self.fv,
+                self.tp,
+                self.tv,
+            )
         else:
-            bd.ghost_pair_forces(s.nf, s.n, s.nf, s.solid, nl.start, nl.nbr, nl.dx, nl.r, nl.dw,
-                                 s.vol, s.rho, s.p, s.v, pr.mu, pr.h, s.x, sol.center, sol.n,
-                                 self.fp, self.fv, self.tp, self.tv)
+            bd.ghost_pair_forces(
+                s.nf,
+                s.n,
+                s.nf,
+                s.solid,
+                nl.start,
+                nl.nbr,
+                nl.dx,
+                nl.r,
+                nl.dw,
+                s.vol,
+                s.rho,
+                s.p,
+                s.v,
+                pr.mu,
+                pr.h,
+                s.x,
+                sol.center,
+                sol.n,
+                self.fp,
+                self.fv,
+                self.tp,
+                self.tv,
+            )
         if self.contact is not None:
             fc, tc = self.contact(s)
             self.fc[...] = fc
@@ -223,9 +308,26 @@ class Stepper:
         sol = s.solids
         if s.n == s.nf:
             return
-        bd.update_surface_kinematics(s.nf, s.n, s.solid, s.body_x, s.body_n, sol.kind,
-                                     sol.center, sol.angle, sol.velocity, sol.omega, sol.accel,
-                                     sol.alpha, s.wall_v, s.x, s.normal, s.v, s.accel, move)
+        bd.update_surface_kinematics(
+            s.nf,
+            s.n,
+            s.solid,
+            s.body_x,
+            s.body_n,
+            sol.kind,
+            sol.center,
+            sol.angle,
+            sol.velocity,
+            sol.omega,
+            sol.accel,
+            sol.alpha,
+            s.wall_v,
+            s.x,
+            s.normal,
+            s.v,
+            s.accel,
+            move,
+        )
 
     # ------------------------------------------------------------------- step
     def step(self, dt: float, t: float) -> None:
@@ -238,8 +340,21 @@ class Stepper:
         self.nl = nl = self.search.build(s.x)
         self.pairs_total += nl.n_pairs
         t0 = tm.add("neighbours", t0)
-        correction_kernel(0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, s.vol, *self.tables, True,
-                          self.B, self.Bhat, self.flag)
+        correction_kernel(
+            0,
+            n,
+            nl.start,
+            nl.nbr,
+            nl.dx,
+            nl.r,
+            nl.dw,
+            s.vol,
+            *self.tables,
+            True,
+            self.B,
+            self.Bhat,
+            self.flag,
+        )
         t0 = tm.add("correction", t0)
         nrho = n if pr.boundary == "static_ghost" else nf
         self.v0[:nf] = s.v[:nf]
@@ -265,8 +380,21 @@ class Stepper:
         self._rates(1, dt, t + dt)
         A2, al2 = self._body_accel()
         t0 = time.perf_counter()
-        _average_and_move(nf, nrho, self.v0, self.rho0, self.dv[0], self.dv[1], self.drho[0],
-                          self.drho[1], dt, s.v, s.rho, s.x, self.box)
+        _average_and_move(
+            nf,
+            nrho,
+            self.v0,
+            self.rho0,
+            self.dv[0],
+            self.dv[1],
+            self.drho[0],
+            self.drho[1],
+            dt,
+            s.v,
+            s.rho,
+            s.x,
+            self.box,
+        )
         sol.velocity[free] = st0["velocity"][free] + 0.5 * dt * (A1[free] + A2[free])
         sol.omega[free] = st0["omega"][free] + 0.5 * dt * (al1[free] + al2[free])
         sol.accel[free] = A2[free]
@@ -288,8 +416,23 @@ class Stepper:
             vmax = float(np.sqrt((s.v[:nf] ** 2).sum(axis=1).max())) if nf else 0.0
             coef = pr.beta * vmax * dt
             if coef > 0.0:
-                _shift(nf, nl.start, nl.nbr, nl.dx, nl.r, pr.h, coef, self.gradv, self.gradp,
-                       pr.c * pr.c, s.x, s.v, s.rho, self.box, self.shift)
+                _shift(
+                    nf,
+                    nl.start,
+                    nl.nbr,
+                    nl.dx,
+                    nl.r,
+                    pr.h,
+                    coef,
+                    self.gradv,
+                    self.gradp,
+                    pr.c * pr.c,
+                    s.x,
+                    s.v,
+                    s.rho,
+                    self.box,
+                    self.shift,
+                )
             t0 = tm.add("shifting", t0)
         s.eos(0, nrho)
         s.vol[:nrho] = s.mass[:nrho] / s.rho[:nrho]

@@ -16,15 +16,38 @@ Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit, prange
 
 from ..numerics.kernel import sigma, w
 
 
 @njit(cache=True, parallel=True)
-def wall_pressure_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, h, lapv, rho, p, normal,
-                         accel, mu, geff, include_solid, rho0, p0, c2, p_out, rho_out):
+def wall_pressure_kernel(
+    lo,
+    hi,
+    nf,
+    start,
+    nbr,
+    dx,
+    r,
+    dw,
+    vol,
+    B,
+    h,
+    lapv,
+    rho,
+    p,
+    normal,
+    accel,
+    mu,
+    geff,
+    include_solid,
+    rho0,
+    p0,
+    c2,
+    p_out,
+    rho_out,
+):
     """Single-layer wall pressure (METHOD §6.1, s12–s13) for surface particles in [lo, hi).
 
     Solves (Σ_j ω_j (P_j − P_b)/ρ̄_bj B_b·∇W_bj)·n_b = [−a_b + (μ/ρ_b)⟨∇²V⟩_b + g_eff]·n_b
@@ -82,8 +105,11 @@ def wall_pressure_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, h, lapv, rho
                 m22 = 1.0
             elif d == 2:
                 m22 = 1.0
-            det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
-                   + m02 * (m10 * m21 - m11 * m20))
+            det = (
+                m00 * (m11 * m22 - m12 * m21)
+                - m01 * (m10 * m22 - m12 * m20)
+                + m02 * (m10 * m21 - m11 * m20)
+            )
             if abs(det) > 1e-12:
                 inv = 1.0 / det
                 bf00 = (m11 * m22 - m12 * m21) * inv
@@ -154,8 +180,7 @@ def _bhat_sym(Bhat, i, d):
 
 
 @njit(cache=True, parallel=True)
-def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv_out,
-                         lapv_out):
+def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv_out, lapv_out):
     """⟨∇V⟩_i (s5) for i in [lo, hi) and, for fluid particles (i < nf), ⟨∇²V⟩_i (s14) from
     the same pairs while they are in cache (the Laplacian needs ⟨∇V⟩_i itself)."""
     d = dx.shape[1]
@@ -226,8 +251,7 @@ def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gra
 
 
 @njit(cache=True, parallel=True)
-def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gradp_out,
-                         dcomp_out):
+def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gradp_out, dcomp_out):
     """⟨∇P⟩ (s5) and D_compact (s18) for particles in [lo, hi), one loop.
 
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
@@ -279,8 +303,30 @@ def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gr
 
 
 @njit(cache=True, parallel=True)
-def rates_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, rho, gradv, gradp, lapv, dcomp,
-                 mu, accel_extra, dt_filter, modified, momentum, dvdt, drhodt):
+def rates_kernel(
+    lo,
+    hi,
+    nf,
+    start,
+    nbr,
+    dx,
+    r,
+    dw,
+    vol,
+    B,
+    rho,
+    gradv,
+    gradp,
+    lapv,
+    dcomp,
+    mu,
+    accel_extra,
+    dt_filter,
+    modified,
+    momentum,
+    dvdt,
+    drhodt,
+):
     """Final rates for particles in [lo, hi) (METHOD §4, §5).
 
     D_wide,i = Σ_j ω_j (⟨∇P⟩_j/ρ_j − ⟨∇P⟩_i/ρ_i) · B_i·∇W_ij (s17);
@@ -325,8 +371,13 @@ def rates_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, rho, gradv, gradp, l
             if d > 1:
                 dwide += B[i, 0, 1] * t01 + B[i, 1, 0] * t10 + B[i, 1, 1] * t11
             if d > 2:
-                dwide += (B[i, 0, 2] * t02 + B[i, 1, 2] * t12 + B[i, 2, 0] * t20
-                          + B[i, 2, 1] * t21 + B[i, 2, 2] * t22)
+                dwide += (
+                    B[i, 0, 2] * t02
+                    + B[i, 1, 2] * t12
+                    + B[i, 2, 0] * t20
+                    + B[i, 2, 1] * t21
+                    + B[i, 2, 2] * t22
+                )
         if modified:
             drhodt[i] = -rhoi * (div + dt_filter * (dwide - dcomp[i]))
         else:

@@ -52,7 +52,7 @@ def _make_contact(system: ParticleSystem):
         walls.append((a, upper[a], -1.0))
     # particles of wall curves (not the box sides, which are handled exactly) for generic gaps
     curve_ids = [s for s in range(sol.n) if sol.kind[s] == bd.WALL and sol.names[s] != "walls"]
-    curve_pts = system.x[system.nf:][np.isin(system.solid[system.nf:], curve_ids)]
+    curve_pts = system.x[system.nf :][np.isin(system.solid[system.nf :], curve_ids)]
 
     def gap_fn(q):
         shp = sol.shapes[q]
@@ -63,12 +63,26 @@ def _make_contact(system: ParticleSystem):
             k = int(np.argmin(sd))
             p = pts[k]
             e = 1e-3 * pr.dx
-            grad = np.array([
-                (shp.signed_distance(to_body(p[None] + [e, 0], sol.center[q], sol.angle[q]))[0]
-                 - shp.signed_distance(to_body(p[None] - [e, 0], sol.center[q], sol.angle[q]))[0]),
-                (shp.signed_distance(to_body(p[None] + [0, e], sol.center[q], sol.angle[q]))[0]
-                 - shp.signed_distance(to_body(p[None] - [0, e], sol.center[q], sol.angle[q]))[0]),
-            ])
+            grad = np.array(
+                [
+                    (
+                        shp.signed_distance(to_body(p[None] + [e, 0], sol.center[q], sol.angle[q]))[
+                            0
+                        ]
+                        - shp.signed_distance(
+                            to_body(p[None] - [e, 0], sol.center[q], sol.angle[q])
+                        )[0]
+                    ),
+                    (
+                        shp.signed_distance(to_body(p[None] + [0, e], sol.center[q], sol.angle[q]))[
+                            0
+                        ]
+                        - shp.signed_distance(
+                            to_body(p[None] - [0, e], sol.center[q], sol.angle[q])
+                        )[0]
+                    ),
+                ]
+            )
             nrm = grad / max(np.linalg.norm(grad), 1e-300)
             return float(sd[k]), nrm, p
 
@@ -99,14 +113,15 @@ def _make_contact(system: ParticleSystem):
     def contact(system):
         pts = [None] * sol.n
         for s in sol.free_indices():
-            pts[s] = system.x[system.nf:][surf[system.nf:] == s]
+            pts[s] = system.x[system.nf :][surf[system.nf :] == s]
             if pr.boundary == "static_ghost" or len(pts[s]) == 0:
                 shp = sol.shapes[s]
                 loc = shp.boundary_polygon(max(16, int(2 * np.pi * sol.radius[s] / pr.dx)))
                 ca, sa = math.cos(sol.angle[s]), math.sin(sol.angle[s])
                 pts[s] = sol.center[s] + loc @ np.array([[ca, sa], [-sa, ca]])
-        return bd.contact_forces(sol, pts, gaps, wall_gap if walls or len(curve_pts) else None,
-                                 eps, system.contact_k)
+        return bd.contact_forces(
+            sol, pts, gaps, wall_gap if walls or len(curve_pts) else None, eps, system.contact_k
+        )
 
     return contact
 
@@ -166,10 +181,14 @@ class Simulation:
         dev = np.abs(s.rho[:nf] / pr.rho0 - 1.0)
         i = int(np.argmax(dev))
         if dev[i] > DENSITY_BAND:
-            raise SimulationError(self._where(
-                f"density {s.rho[i]:.6g} kg/m³ is {100 * dev[i]:.0f} % away from ρ0 = "
-                f"{pr.rho0:g} (band ±{100 * DENSITY_BAND:.0f} %): the sound speed is too low "
-                "for the flow or the time step too large", i))
+            raise SimulationError(
+                self._where(
+                    f"density {s.rho[i]:.6g} kg/m³ is {100 * dev[i]:.0f} % away from ρ0 = "
+                    f"{pr.rho0:g} (band ±{100 * DENSITY_BAND:.0f} %): the sound speed is too low "
+                    "for the flow or the time step too large",
+                    i,
+                )
+            )
         tol = 0.5 * pr.h
         for a in range(pr.dim):
             if pr.box[a] > 0:
@@ -186,28 +205,35 @@ class Simulation:
                     f"unstable at t = {self.t:.6g} s (step {self.step_count}): body "
                     f"'{sol.names[k]}' has a non-finite position or velocity "
                     f"(center {sol.center[k]}, velocity {sol.velocity[k]}, ω {sol.omega[k]}). "
-                    "The last good state is in the latest checkpoint.")
+                    "The last good state is in the latest checkpoint."
+                )
         if self.step_count % 10 == 0:
             for k in sol.body_indices():
                 shp = sol.shapes[k]
-                near = np.nonzero(((s.x[:nf] - sol.center[k]) ** 2).sum(1)
-                                  < (shp.bounding_radius + pr.h) ** 2)[0]
+                near = np.nonzero(
+                    ((s.x[:nf] - sol.center[k]) ** 2).sum(1) < (shp.bounding_radius + pr.h) ** 2
+                )[0]
                 if near.size == 0:
                     continue
                 sd = shp.signed_distance(to_body(s.x[near], sol.center[k], sol.angle[k]))
                 j = int(np.argmin(sd))
                 if sd[j] < -0.5 * pr.dx:
-                    raise SimulationError(self._where(
-                        f"a fluid particle is {-sd[j]:.3g} m inside body '{sol.names[k]}'",
-                        int(near[j])))
+                    raise SimulationError(
+                        self._where(
+                            f"a fluid particle is {-sd[j]:.3g} m inside body '{sol.names[k]}'",
+                            int(near[j]),
+                        )
+                    )
 
     def _where(self, what: str, i: int) -> str:
         s = self.system
         pos = ", ".join(f"{v:.6g}" for v in s.x[i])
         vel = ", ".join(f"{v:.3g}" for v in s.v[i])
-        return (f"unstable at t = {self.t:.6g} s (step {self.step_count}): {what} — particle "
-                f"{i} at ({pos}) m with velocity ({vel}) m/s, density {s.rho[i]:.6g} kg/m³. "
-                "The last good state is in the latest checkpoint.")
+        return (
+            f"unstable at t = {self.t:.6g} s (step {self.step_count}): {what} — particle "
+            f"{i} at ({pos}) m with velocity ({vel}) m/s, density {s.rho[i]:.6g} kg/m³. "
+            "The last good state is in the latest checkpoint."
+        )
 
     # ---------------------------------------------------------------- outputs
     def body_rows(self) -> np.ndarray:
@@ -216,16 +242,36 @@ class Simulation:
         rows = []
         for k in self.body_ids:
             f = st.fp[k] + st.fv[k]
-            rows.append([sol.center[k, 0], sol.center[k, 1], sol.angle[k], sol.velocity[k, 0],
-                         sol.velocity[k, 1], sol.omega[k], f[0], f[1], st.tp[k] + st.tv[k],
-                         st.fp[k, 0], st.fp[k, 1], st.fv[k, 0], st.fv[k, 1], st.tp[k],
-                         st.tv[k]])
+            rows.append(
+                [
+                    sol.center[k, 0],
+                    sol.center[k, 1],
+                    sol.angle[k],
+                    sol.velocity[k, 0],
+                    sol.velocity[k, 1],
+                    sol.omega[k],
+                    f[0],
+                    f[1],
+                    st.tp[k] + st.tv[k],
+                    st.fp[k, 0],
+                    st.fp[k, 1],
+                    st.fv[k, 0],
+                    st.fv[k, 1],
+                    st.tp[k],
+                    st.tv[k],
+                ]
+            )
         return np.array(rows, dtype=np.float64).reshape(len(self.body_ids), 15)
 
     def snapshot_fields(self) -> dict:
         s = self.system
-        return {"velocity": s.v, "pressure": s.p, "density": s.rho,
-                "solid": s.solid.astype(np.float64), "speed": np.sqrt((s.v**2).sum(1))}
+        return {
+            "velocity": s.v,
+            "pressure": s.p,
+            "density": s.rho,
+            "solid": s.solid.astype(np.float64),
+            "speed": np.sqrt((s.v**2).sum(1)),
+        }
 
     def state_arrays(self) -> dict:
         s = self.system
@@ -240,12 +286,21 @@ class Simulation:
         return arr
 
     def meta(self, rows_written: int) -> dict:
-        return {"t": self.t, "step": self.step_count, "next_out": self.next_out,
-                "next_snap": self.next_snap, "next_ckpt": self.next_ckpt,
-                "snap_index": self.snap_index, "bodies_rows": rows_written,
-                "wall_time": self.wall_time, "particle_steps": self.particle_steps,
-                "dt_min": self.dt_min, "dt_max": self.dt_max, "case": self.case,
-                "version": __version__}
+        return {
+            "t": self.t,
+            "step": self.step_count,
+            "next_out": self.next_out,
+            "next_snap": self.next_snap,
+            "next_ckpt": self.next_ckpt,
+            "snap_index": self.snap_index,
+            "bodies_rows": rows_written,
+            "wall_time": self.wall_time,
+            "particle_steps": self.particle_steps,
+            "dt_min": self.dt_min,
+            "dt_max": self.dt_max,
+            "case": self.case,
+            "version": __version__,
+        }
 
     def restore(self, arrays: dict, meta: dict) -> None:
         s = self.system
@@ -280,8 +335,12 @@ class Simulation:
             if max_steps is not None and k >= max_steps:
                 break
 
-    def run(self, quiet: bool = False, resume_meta: dict | None = None,
-            stop_after_steps: int | None = None) -> dict:
+    def run(
+        self,
+        quiet: bool = False,
+        resume_meta: dict | None = None,
+        stop_after_steps: int | None = None,
+    ) -> dict:
         out = self.out_dir
         out.mkdir(parents=True, exist_ok=True)
         dim = self.system.params.dim
@@ -299,9 +358,14 @@ class Simulation:
         if not quiet:
             from tqdm import tqdm
 
-            bar = tqdm(total=self.t_end, initial=self.t, unit="s", unit_scale=False,
-                       bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s sim "
-                                  "[{elapsed}<{remaining}{postfix}]")
+            bar = tqdm(
+                total=self.t_end,
+                initial=self.t,
+                unit="s",
+                unit_scale=False,
+                bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s sim "
+                "[{elapsed}<{remaining}{postfix}]",
+            )
         old = signal.getsignal(signal.SIGINT)
 
         def on_sigint(signum, frame):
@@ -348,7 +412,8 @@ class Simulation:
                     bar.set_postfix_str(
                         f"step {self.step_count}, dt {dt:.3g} s, "
                         f"{self.particle_steps / max(self.wall_time, 1e-9):.3g} particle-steps/s",
-                        refresh=True)
+                        refresh=True,
+                    )
                 if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
                     csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
@@ -398,8 +463,12 @@ class Simulation:
         info = {
             "version": __version__,
             "case": self.case,
-            "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                        "cpu_count": os.cpu_count(), "python": platform.python_version()},
+            "machine": {
+                "platform": platform.platform(),
+                "processor": platform.processor(),
+                "cpu_count": os.cpu_count(),
+                "python": platform.python_version(),
+            },
             "threads": numba.get_num_threads(),
             "session_wall_time_s": session_wall,
             **self.summary(),
@@ -407,8 +476,13 @@ class Simulation:
         write_run_json(self.out_dir / "run.json", info)
 
 
-def run_case(case, out_dir, threads: int | None = None, quiet: bool = False,
-             stop_after_steps: int | None = None) -> dict:
+def run_case(
+    case,
+    out_dir,
+    threads: int | None = None,
+    quiet: bool = False,
+    stop_after_steps: int | None = None,
+) -> dict:
     """Run a Case from t = 0 into ``out_dir``; returns the run summary (also in run.json)."""
     _threads(threads)
     out_dir = Path(out_dir)
@@ -417,8 +491,10 @@ def run_case(case, out_dir, threads: int | None = None, quiet: bool = False,
         info = sim.run(quiet=quiet, stop_after_steps=stop_after_steps)
     except Interrupted:
         if not quiet:
-            print(f"interrupted at t = {sim.t:.6g} s; checkpoint written — continue with "
-                  f"`rigidsph resume {out_dir}`")
+            print(
+                f"interrupted at t = {sim.t:.6g} s; checkpoint written — continue with "
+                f"`rigidsph resume {out_dir}`"
+            )
         raise
     _report(sim, info, quiet)
     if case.resolved["output"].get("plot", True):
@@ -426,8 +502,13 @@ def run_case(case, out_dir, threads: int | None = None, quiet: bool = False,
     return info
 
 
-def resume_run(out_dir, threads: int | None = None, quiet: bool = False,
-               overrides: dict | None = None, stop_after_steps: int | None = None) -> dict:
+def resume_run(
+    out_dir,
+    threads: int | None = None,
+    quiet: bool = False,
+    overrides: dict | None = None,
+    stop_after_steps: int | None = None,
+) -> dict:
     """Continue the run in ``out_dir`` from its checkpoint (optionally with a new time.end)."""
     from ..io.case import Case
 
@@ -435,8 +516,9 @@ def resume_run(out_dir, threads: int | None = None, quiet: bool = False,
     out_dir = Path(out_dir)
     ck = out_dir / CHECKPOINT
     if not ck.exists():
-        raise SimulationError(f"no checkpoint in {out_dir} ({CHECKPOINT} missing): nothing to "
-                              "resume")
+        raise SimulationError(
+            f"no checkpoint in {out_dir} ({CHECKPOINT} missing): nothing to resume"
+        )
     arrays, meta = load_checkpoint(ck)
     resolved = meta["case"]
     if overrides:
@@ -446,8 +528,11 @@ def resume_run(out_dir, threads: int | None = None, quiet: bool = False,
             from ..io.errors import CaseError
 
             raise CaseError(f"resume can only change {sorted(allowed)}, not {sorted(bad)}")
-        resolved = Case.from_dict(resolved, name=resolved["case"]["name"]).with_overrides(
-            overrides).resolved
+        resolved = (
+            Case.from_dict(resolved, name=resolved["case"]["name"])
+            .with_overrides(overrides)
+            .resolved
+        )
     sim = Simulation(resolved, out_dir)
     sim.restore(arrays, meta)
     info = sim.run(quiet=quiet, resume_meta=meta, stop_after_steps=stop_after_steps)
@@ -469,11 +554,17 @@ def _report(sim: Simulation, info: dict, quiet: bool) -> None:
         return
     ph = info["phase_seconds"]
     tot = sum(ph.values()) or 1.0
-    print(f"done: t = {info['time']:.6g} s in {info['steps']} steps, {info['particles']} "
-          f"particles, wall {info['wall_time_s']:.1f} s, "
-          f"{info['particle_steps_per_second']:.3g} particle-steps/s")
-    print("  time per phase: " + ", ".join(f"{k} {100 * v / tot:.0f} %" for k, v in
-                                           sorted(ph.items(), key=lambda kv: -kv[1])))
+    print(
+        f"done: t = {info['time']:.6g} s in {info['steps']} steps, {info['particles']} "
+        f"particles, wall {info['wall_time_s']:.1f} s, "
+        f"{info['particle_steps_per_second']:.3g} particle-steps/s"
+    )
+    print(
+        "  time per phase: "
+        + ", ".join(
+            f"{k} {100 * v / tot:.0f} %" for k, v in sorted(ph.items(), key=lambda kv: -kv[1])
+        )
+    )
 
 
 def _plots(out_dir: Path, quiet: bool) -> None:

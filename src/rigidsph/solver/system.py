@@ -20,8 +20,21 @@ from ..physics.shapes import make_shape, rotate, to_body
 from ..physics.walls import arc_wall, box_walls, polyline_wall
 
 # per-particle arrays that are permuted together when particles are re-sorted by cell
-PARTICLE_ARRAYS = ("x", "v", "rho", "p", "mass", "vol", "solid", "normal", "ds", "body_x",
-                   "body_n", "wall_v", "accel")
+PARTICLE_ARRAYS = (
+    "x",
+    "v",
+    "rho",
+    "p",
+    "mass",
+    "vol",
+    "solid",
+    "normal",
+    "ds",
+    "body_x",
+    "body_n",
+    "wall_v",
+    "accel",
+)
 
 
 @dataclass
@@ -154,22 +167,48 @@ def build_system(r: dict) -> ParticleSystem:
     for k, cv in enumerate(r.get("curves", []) or []):
         vel = tuple(cv.get("velocity", [0.0] * dim))
         if cv["type"] == "polyline":
-            walls.append(polyline_wall(cv["points"], dx, fluid_side=cv.get("fluid_side", "left"),
-                                       closed=bool(cv.get("closed", False)), velocity=vel))
+            walls.append(
+                polyline_wall(
+                    cv["points"],
+                    dx,
+                    fluid_side=cv.get("fluid_side", "left"),
+                    closed=bool(cv.get("closed", False)),
+                    velocity=vel,
+                )
+            )
         else:
-            walls.append(arc_wall(cv["center"], cv["radius"], cv["start_angle"],
-                                  cv["end_angle"], dx,
-                                  fluid_side=cv.get("fluid_side", "inside"), velocity=vel))
+            walls.append(
+                arc_wall(
+                    cv["center"],
+                    cv["radius"],
+                    cv["start_angle"],
+                    cv["end_angle"],
+                    dx,
+                    fluid_side=cv.get("fluid_side", "inside"),
+                    velocity=vel,
+                )
+            )
         wall_names.append(f"curve{k}")
 
     # ---- bodies
     body_specs = list(r.get("bodies", []) or [])
     shapes = [make_shape(b) for b in body_specs]
-    placed = [(s, np.asarray(b["center"], float), float(b.get("angle", 0.0)))
-              for s, b in zip(shapes, body_specs, strict=True)]
+    placed = [
+        (s, np.asarray(b["center"], float), float(b.get("angle", 0.0)))
+        for s, b in zip(shapes, body_specs, strict=True)
+    ]
 
-    lay = build_particles(pr.lower, pr.upper, list(dom["periodic"]), dx, walls, placed,
-                          float(r["numerics"]["jitter"]), int(r["numerics"]["seed"]), layers)
+    lay = build_particles(
+        pr.lower,
+        pr.upper,
+        list(dom["periodic"]),
+        dx,
+        walls,
+        placed,
+        float(r["numerics"]["jitter"]),
+        int(r["numerics"]["seed"]),
+        layers,
+    )
 
     nw = len(walls)
     S = nw + len(body_specs)
@@ -200,16 +239,35 @@ def build_system(r: dict) -> ParticleSystem:
             velocity[s] = b.get("velocity", [0.0] * dim)
             omega[s] = float(b.get("angular_velocity", 0.0))
         elif kind[s] == bd.PRESCRIBED:
-            fns = [compile_expression(e, f"bodies.{b['name']}.prescribed_velocity", ("t",))
-                   for e in b["prescribed_velocity"]]
-            om = compile_expression(b.get("prescribed_angular_velocity", "0"),
-                                    f"bodies.{b['name']}.prescribed_angular_velocity", ("t",))
+            fns = [
+                compile_expression(e, f"bodies.{b['name']}.prescribed_velocity", ("t",))
+                for e in b["prescribed_velocity"]
+            ]
+            om = compile_expression(
+                b.get("prescribed_angular_velocity", "0"),
+                f"bodies.{b['name']}.prescribed_angular_velocity",
+                ("t",),
+            )
             prescribed[s] = (fns, om)
             # the state at t = 0 (the first step's trapezoidal rule starts from it)
             velocity[s] = [float(f(t=0.0)) for f in fns]
             omega[s] = float(om(t=0.0))
-    solids = bd.Solids(names, kind, center, angle, velocity, omega, np.zeros((S, dim)),
-                       np.zeros(S), mass, inertia, area, radius, shape_list, prescribed)
+    solids = bd.Solids(
+        names,
+        kind,
+        center,
+        angle,
+        velocity,
+        omega,
+        np.zeros((S, dim)),
+        np.zeros(S),
+        mass,
+        inertia,
+        area,
+        radius,
+        shape_list,
+        prescribed,
+    )
 
     # ---- particle arrays
     nf = lay.fluid_x.shape[0]
@@ -239,8 +297,11 @@ def build_system(r: dict) -> ParticleSystem:
     # ---- initial fields
     v = np.zeros((n, dim))
     fl = r["fluid"]
-    coords = {"x": x[:nf, 0], "y": x[:nf, 1] if dim > 1 else 0.0,
-              "z": x[:nf, 2] if dim > 2 else 0.0}
+    coords = {
+        "x": x[:nf, 0],
+        "y": x[:nf, 1] if dim > 1 else 0.0,
+        "z": x[:nf, 2] if dim > 2 else 0.0,
+    }
     for a, e in enumerate(fl["initial_velocity"]):
         f = compile_expression(e, f"fluid.initial_velocity[{a}]", ("x", "y", "z", "t"))
         v[:nf, a] = f(**coords, t=0.0)
@@ -256,8 +317,21 @@ def build_system(r: dict) -> ParticleSystem:
         p_init += pr.rho0 * c2 * np.expm1(((x - ref) @ pr.gravity) / c2)
     rho = pr.rho0 + (p_init - pr.p0) / pr.c**2
     mass = rho * vol
-    arrays = dict(x=x, v=v, rho=rho, p=p_init, mass=mass, vol=vol, solid=solid, normal=normal,
-                  ds=ds, body_x=body_x, body_n=body_n, wall_v=wall_v, accel=np.zeros((n, dim)))
+    arrays = dict(
+        x=x,
+        v=v,
+        rho=rho,
+        p=p_init,
+        mass=mass,
+        vol=vol,
+        solid=solid,
+        normal=normal,
+        ds=ds,
+        body_x=body_x,
+        body_n=body_n,
+        wall_v=wall_v,
+        accel=np.zeros((n, dim)),
+    )
     system = ParticleSystem(pr, nf, arrays, solids)
     if pr.contact_enabled and pr.contact_k <= 0.0:
         # automatic stiffness: 10 × buoyant weight / ε (METHOD §7: "of the order of the
@@ -265,7 +339,9 @@ def build_system(r: dict) -> ParticleSystem:
         gmag = float(np.linalg.norm(pr.gravity))
         system.contact_k = np.where(
             kind == bd.FREE,
-            10.0 * np.abs(solids.mass - pr.rho0 * area) * gmag / pr.contact_eps, 0.0)
+            10.0 * np.abs(solids.mass - pr.rho0 * area) * gmag / pr.contact_eps,
+            0.0,
+        )
     else:
         system.contact_k = np.full(S, pr.contact_k)
     system.resort()

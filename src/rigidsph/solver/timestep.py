@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 
-def stable_dt(dx: float, sound_speed: float, vmax: float, kinematic_viscosity: float, cfl: float) -> float:
+def stable_dt(
+    dx: float, sound_speed: float, vmax: float, kinematic_viscosity: float, cfl: float
+) -> float:
     """Return α · min(δ/(V_max + c), δ²/ν) (METHOD §8). ν = μ/ρ0 > 0 gives the viscous limit."""
     adv = dx / (vmax + sound_speed)
     visc = dx * dx / kinematic_viscosity if kinematic_viscosity > 0 else float("inf")
