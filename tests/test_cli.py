@@ -196,7 +196,9 @@ def test_info(capsys):
     assert info["h"] == pytest.approx(2.6 * 2.5e-4)
     assert info["steps"] == pytest.approx(0.05 / info["dt"], abs=1)
     assert info["memory_bytes"] == info["particles"]["total"] * 2048
-    assert info["wall_time_s"] == pytest.approx(info["particles"]["total"] * info["steps"] / cli.PARTICLE_STEPS_PER_THREAD)
+    assert info["wall_time_s"] == pytest.approx(
+        info["particles"]["total"] * info["steps"] / cli.PARTICLE_STEPS_PER_THREAD
+    )
 
 
 def test_info_with_override_and_bad_case(capsys):

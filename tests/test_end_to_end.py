@@ -66,12 +66,7 @@ plot = false
 PLOTS = ("trajectories.png", "velocities.png", "forces.png", "pressure_last.png", "speed_last.png")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 @pytest.fixture(scope="module")

@@ -41,13 +41,7 @@ TARGET_TGV = 0.02  # relative amplitude error
 HYDRO_STEPS = 20_000
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_numba_thread():
-    import numba
-
-    old = V.single_thread()
-    yield
-    numba.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 # cached runs: several tests read the same run

@@ -13,9 +13,6 @@ otherwise match exactly).
 
 from __future__ import annotations
 
-import contextlib
-
-import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -34,24 +31,7 @@ from rigidsph.numerics.neighbours import (
 BAND = 1e-12  # relative width of the ambiguous shell |r − h| ≤ BAND h on periodic axes
 
 
-@contextlib.contextmanager
-def one_thread():
-    """One Numba thread, restored afterwards. The clouds here are small: a parallel launch
-    costs more than the work, and on a loaded 2-core machine OpenMP spin-waits make the
-    suite ~3× slower. The parallel path is checked against the serial one in
-    test_operators.py::test_threads_give_identical_results."""
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(old)
-
-
-@pytest.fixture(autouse=True)
-def _single_numba_thread():
-    with one_thread():
-        yield
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 # --------------------------------------------------------------------------- helpers

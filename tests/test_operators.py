@@ -15,7 +15,6 @@ Every test draws its own cloud with its own seed. h = 2.6 δ and volumes δ^d th
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import math
 
@@ -40,24 +39,7 @@ GRAD_TOL = 1e-9  # relative error of ⟨∇u⟩ for linear u
 LAP_TOL = 1e-7  # error of ⟨∇²u⟩ for quadratic u, relative to the Hessian's Frobenius norm
 
 
-@contextlib.contextmanager
-def one_thread():
-    """One Numba thread, restored afterwards. The clouds here are small: a parallel launch
-    costs more than the work, and on a loaded 2-core machine OpenMP spin-waits make the
-    suite ~3× slower. The parallel path is checked against the serial one in
-    test_operators.py::test_threads_give_identical_results."""
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(old)
-
-
-@pytest.fixture(autouse=True)
-def _single_numba_thread():
-    with one_thread():
-        yield
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 # =========================================================================== clouds
@@ -602,7 +584,8 @@ def test_gradient_convergence_at_surface_particles_jittered(dim):
         "so the O(h) truncation error is amplified and does not decrease: measured RMS "
         "least-squares orders 0.65 (2-D, errors 0.74, 3.6, 0.30) and −0.25 (3-D, errors 1.2, "
         "3.9, 1.8), max errors up to 35 and 27 for |∇²u| ≤ 13, 14. Exactness for quadratics "
-        "still holds there. The wall-pressure rule (§6.1) uses ⟨∇²V⟩_b."
+        "still holds there. This is why the wall-pressure rule (§6.1) takes ⟨∇²V⟩_b as the "
+        "kernel-weighted average of the fluid neighbours' ⟨∇²V⟩ (docs/method.md)."
     ),
 )
 @pytest.mark.parametrize("dim", [2, 3])
@@ -907,6 +890,9 @@ def test_threads_give_identical_results(dim):
 
     serial = run()
     numba.set_num_threads(2)
-    parallel = run()
+    try:
+        parallel = run()
+    finally:
+        numba.set_num_threads(1)
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)

@@ -36,7 +36,9 @@ EXIT_RUNTIME = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 BYTES_PER_PARTICLE = 2048
-PARTICLE_STEPS_PER_THREAD = 4.0e5  # measured: 4.65e5 per CPU-second at 121k particles (docs/performance.md)
+PARTICLE_STEPS_PER_THREAD = (
+    4.0e5  # measured: 4.65e5 per CPU-second at 121k particles (docs/performance.md)
+)
 
 
 class UsageError(Exception):

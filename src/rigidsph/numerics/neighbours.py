@@ -273,23 +273,27 @@ class NeighbourSearch:
         dummy_f = np.empty((0, self.dim))
         dummy_1 = np.empty(0)
         _gather_sorted(x, self._order, self.box, self._xs)
-        _pair_pass(
-            x,
-            self._xs,
-            self._cell,
-            cell_start,
-            self._order,
-            nc,
-            sub,
-            self.box,
-            self.h,
-            False,
-            start,
-            dummy_i,
-            dummy_f,
-            dummy_1,
-            dummy_1,
-        )
+
+        def sweep(fill, nbr, dxp, rp, dwp):
+            _pair_pass(
+                x,
+                self._xs,
+                self._cell,
+                cell_start,
+                self._order,
+                nc,
+                sub,
+                self.box,
+                self.h,
+                fill,
+                start,
+                nbr,
+                dxp,
+                rp,
+                dwp,
+            )
+
+        sweep(False, dummy_i, dummy_f, dummy_1, dummy_1)
         np.cumsum(start, out=start)
         npairs = int(start[-1])
         if npairs > self._cap or self._cap == 0:  # also allocate when there are no pairs
@@ -301,23 +305,7 @@ class NeighbourSearch:
             self._cap = cap
         nbr, dxp = self._nbr[:npairs], self._dx[:npairs]
         rp, dwp = self._r[:npairs], self._dw[:npairs]
-        _pair_pass(
-            x,
-            self._xs,
-            self._cell,
-            cell_start,
-            self._order,
-            nc,
-            sub,
-            self.box,
-            self.h,
-            True,
-            start,
-            nbr,
-            dxp,
-            rp,
-            dwp,
-        )
+        sweep(True, nbr, dxp, rp, dwp)
         return NeighbourList(start, nbr, dxp, rp, dwp, self.h, self._order)
 
 

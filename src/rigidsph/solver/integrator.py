@@ -184,32 +184,11 @@ class Stepper:
         K.pressure_pass_kernel(0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp, self.dcomp)
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
-        K.rates_kernel(
-            0,
-            nf,
-            nf,
-            *args,
-            self.B,
-            s.rho,
-            self.gradv,
-            self.gradp,
-            self.lapv,
-            self.dcomp,
-            pr.mu,
-            self.accel_extra,
-            dt,
-            pr.modified_continuity,
-            True,
-            dv,
-            dr,
-        )
-        if pr.boundary == "static_ghost" and n > nf:
-            # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
-            # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
-            # compact term of the modified equation made them blow up within 200 steps
+
+        def rates(lo, hi, modified, momentum):
             K.rates_kernel(
-                nf,
-                n,
+                lo,
+                hi,
                 nf,
                 *args,
                 self.B,
@@ -221,11 +200,18 @@ class Stepper:
                 pr.mu,
                 self.accel_extra,
                 dt,
-                False,
-                False,
+                modified,
+                momentum,
                 dv,
                 dr,
             )
+
+        rates(0, nf, pr.modified_continuity, True)
+        if pr.boundary == "static_ghost" and n > nf:
+            # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
+            # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
+            # compact term of the modified equation made them blow up within 200 steps
+            rates(nf, n, False, False)
         t0 = tm.add("continuity", t0)
         self._body_forces(t)
         tm.add("bodies", t0)

@@ -1,0 +1,18 @@
+"""Shared test fixtures."""
+
+from __future__ import annotations
+
+import numba
+import pytest
+
+
+@pytest.fixture(scope="module")
+def one_numba_thread():
+    """One Numba thread for a test module, restored afterwards. The test problems are small:
+    a parallel launch costs more than the work, and on a loaded 2-core machine a second
+    thread made suites ~3× slower. Determinism across thread counts is tested explicitly
+    (test_operators.py::test_threads_give_identical_results, test_end_to_end.py)."""
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(old)
