@@ -19,8 +19,11 @@ from ..numerics.consistent import FLAG_B, FLAG_BHAT, correction_kernel
 from ..numerics.neighbours import NeighbourSearch
 from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
+from ..physics.shapes import rotate, to_body
 from . import kernels as K
 from .system import ParticleSystem
+
+CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
 
 
 @njit(cache=True, parallel=True)
@@ -143,6 +146,7 @@ class Stepper:
         self.timer = PhaseTimer()
         self.pairs_total = 0
         self.singular_count = 0
+        self.clearance_corrections = 0
         self.nl = None
 
     # ------------------------------------------------------------------ rates
@@ -315,6 +319,50 @@ class Stepper:
             move,
         )
 
+    def _keep_clear(self) -> None:
+        """Safeguard (not part of the paper's method): a fluid particle closer than
+        CLEARANCE·δ to a body surface — or behind it — is put back at that distance along the
+        surface normal and loses its velocity towards the body (relative to the body's rigid
+        motion). The single surface layer has gaps of δ between its particles, and at the
+        higher Reynolds number of case B a particle was seen to slip through within 0.02 s.
+        The count of such corrections is reported (``clearance_corrections`` in run.json);
+        in the validated cases it stays zero, so their results are unchanged."""
+        s = self.sys
+        pr = s.params
+        sol = s.solids
+        if s.nf == 0:
+            return
+        dmin = CLEARANCE * pr.dx
+        x = s.x[: s.nf]
+        for k in sol.body_indices():
+            shp = sol.shapes[k]
+            c = sol.center[k]
+            reach = shp.bounding_radius + dmin
+            cand = np.nonzero(np.abs(x[:, 0] - c[0]) < reach)[0]
+            if cand.size == 0:
+                continue
+            cand = cand[np.abs(x[cand, 1] - c[1]) < reach]
+            if cand.size == 0:
+                continue
+            loc = to_body(x[cand], c, sol.angle[k])
+            sd = shp.signed_distance(loc)
+            bad = sd < dmin
+            if not bad.any():
+                continue
+            idx = cand[bad]
+            e = 1e-6 * pr.dx
+            gx = shp.signed_distance(loc[bad] + [e, 0.0]) - shp.signed_distance(loc[bad] - [e, 0.0])
+            gy = shp.signed_distance(loc[bad] + [0.0, e]) - shp.signed_distance(loc[bad] - [0.0, e])
+            nb = np.stack([gx, gy], axis=1)
+            nb /= np.maximum(np.linalg.norm(nb, axis=1), 1e-300)[:, None]
+            nw = rotate(nb, sol.angle[k])  # world-frame outward normals
+            s.x[idx] += (dmin - sd[bad])[:, None] * nw
+            rel = s.x[idx] - c
+            vb = sol.velocity[k] + sol.omega[k] * np.stack([-rel[:, 1], rel[:, 0]], axis=1)
+            vn = ((s.v[idx] - vb) * nw).sum(axis=1)
+            s.v[idx] -= np.minimum(vn, 0.0)[:, None] * nw
+            self.clearance_corrections += int(idx.size)
+
     # ------------------------------------------------------------------- step
     def step(self, dt: float, t: float) -> None:
         s = self.sys
@@ -420,8 +468,9 @@ class Stepper:
                     self.shift,
                 )
             t0 = tm.add("shifting", t0)
+        self._solid_kinematics(True)
+        self._keep_clear()
         s.eos(0, nrho)
         s.vol[:nrho] = s.mass[:nrho] / s.rho[:nrho]
-        self._solid_kinematics(True)
         self.singular_count = int(np.count_nonzero(self.flag & (FLAG_B | FLAG_BHAT)))
         tm.add("update", t0)

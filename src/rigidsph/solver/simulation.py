@@ -283,6 +283,7 @@ class Simulation:
         for k in ("fp", "fv", "tp", "tv", "fc", "tc"):
             arr[f"f_{k}"] = getattr(st, k)
         arr["f_dv1"] = st.dv[1]
+        arr["f_clearance"] = np.array([st.clearance_corrections], dtype=np.int64)
         return arr
 
     def meta(self, rows_written: int) -> dict:
@@ -311,6 +312,8 @@ class Simulation:
         for k in ("fp", "fv", "tp", "tv", "fc", "tc"):
             getattr(st, k)[...] = arrays[f"f_{k}"]
         st.dv[1][...] = arrays["f_dv1"]
+        if "f_clearance" in arrays:
+            st.clearance_corrections = int(arrays["f_clearance"][0])
         for k in ("t", "next_out", "next_snap", "next_ckpt", "wall_time", "dt_min", "dt_max"):
             setattr(self, k, float(meta[k]))
         self.step_count = int(meta["step"])
@@ -451,7 +454,9 @@ class Simulation:
             "fluid_particles": self.system.nf,
             "wall_time_s": self.wall_time,
             "particle_steps_per_second": self.particle_steps / wt,
-            "pair_interactions_per_second": st.pairs_total * 9 / wt,
+            "pair_interactions_per_second": st.pairs_total * 11 / wt,
+            "clearance_corrections": st.clearance_corrections,
+            "singular_neighbourhoods_last_step": st.singular_count,
             "phase_seconds": dict(st.timer.t),
             "dt_min": self.dt_min if self.step_count else None,
             "dt_max": self.dt_max if self.step_count else None,
