@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import importlib
 import math
 import os
 import sys
@@ -173,7 +174,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _print_warnings(case)
     threads = _check_threads(args.threads)
     out_dir = Path(args.out) if args.out else Path("runs") / case.name
-    import rigidsph.solver.simulation as simulation
+    simulation = importlib.import_module("rigidsph.solver.simulation")  # via sys.modules
 
     if not args.quiet:
         print(f"running case {case.name!r} -> {out_dir}")
@@ -192,7 +193,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
         raise UsageError(f"no such run folder: {args.dir}")
     sets = _parse_sets(args.set)
     threads = _check_threads(args.threads)
-    import rigidsph.solver.simulation as simulation
+    simulation = importlib.import_module("rigidsph.solver.simulation")  # via sys.modules
 
     if not args.quiet:
         print(f"resuming run in {out_dir}")
