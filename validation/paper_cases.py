@@ -118,7 +118,7 @@ def _snapshot_near(out: Path, t: float):
     return entries[k][0], out / "snapshots" / entries[k][1]
 
 
-def _pressure_plot(out: Path, t: float, png: Path, title: str) -> float | None:
+def _pressure_plot(out: Path, t: float, png: Path, title: str, dx: float) -> float | None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -133,15 +133,17 @@ def _pressure_plot(out: Path, t: float, png: Path, title: str) -> float | None:
     x = m.points[:, :2]
     p = m.point_data["pressure"]
     fluid = m.point_data["solid"] < 0
+    import matplotlib.tri as mtri
+
     fig, ax = plt.subplots(figsize=(3.2, 8))
     lim = np.percentile(np.abs(p[fluid]), 99.5)
+    tri = mtri.Triangulation(x[fluid, 0], x[fluid, 1])
+    # drop the triangles that span solids (bodies, obstacles): edges longer than 3 dx
+    pts = x[fluid][tri.triangles]
+    edge = np.max(np.linalg.norm(pts - np.roll(pts, 1, axis=1), axis=2), axis=1)
+    tri.set_mask(edge > 3.0 * dx)
     tc = ax.tricontourf(
-        x[fluid, 0],
-        x[fluid, 1],
-        p[fluid],
-        levels=np.linspace(-lim, lim, 31),
-        cmap="RdBu_r",
-        extend="both",
+        tri, p[fluid], levels=np.linspace(-lim, lim, 31), cmap="RdBu_r", extend="both"
     )
     ax.plot(x[~fluid, 0], x[~fluid, 1], "k.", ms=0.6)
     ax.set_aspect("equal")
@@ -204,6 +206,7 @@ def report_a(lines: list[str]) -> None:
                 0.64,
                 DOCS / f"paper_A_pressure_{1 / dx:.0f}.png",
                 f"case A, δ = 1/{1 / dx:.0f} m",
+                dx,
             )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("v_y (m/s)")
@@ -281,7 +284,7 @@ def report_b(lines: list[str]) -> None:
         lines += ["![case B](validation/paper_B_motion.png)", ""]
         for tt in (0.75, 0.95):
             png = DOCS / f"paper_B_pressure_{int(tt * 100)}.png"
-            if _pressure_plot(out, tt, png, "case B") is not None:
+            if _pressure_plot(out, tt, png, "case B", info["case"]["resolution"]["dx"]) is not None:
                 lines.append(f"![case B pressure {tt}](validation/{png.name})")
         lines.append("")
 
@@ -319,7 +322,16 @@ def report_c(lines: list[str]) -> None:
             "",
             "![case C](validation/paper_C_velocity.png)",
         ]
-        if _pressure_plot(out, 0.34, DOCS / "paper_C_pressure_34.png", "case C") is not None:
+        if (
+            _pressure_plot(
+                out,
+                0.34,
+                DOCS / "paper_C_pressure_34.png",
+                "case C",
+                info["case"]["resolution"]["dx"],
+            )
+            is not None
+        ):
             lines.append("![case C pressure](validation/paper_C_pressure_34.png)")
         lines.append("")
 
