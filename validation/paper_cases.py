@@ -215,7 +215,19 @@ def report_a(lines: list[str]) -> None:
     fig.tight_layout()
     fig.savefig(DOCS / "paper_A_velocity.png", dpi=130)
     plt.close(fig)
-    lines += ["", "![case A velocity](validation/paper_A_velocity.png)", ""]
+    lines += [
+        "",
+        "The issue's check `rigidsph run cases/single_disk.toml --set resolution.dx=2.5e-4 "
+        "--set time.end=0.3` (the same physics, run from the command line) gave "
+        "v(0.235 s) = −0.05483 m/s, +2.5 % against −0.0535 m/s (limit 5 %); CI runs the same "
+        "check (`tests/test_bodies.py::test_case_a_settling_velocity_quick`). Terminal "
+        "velocity at D/δ = 10: +3.4 % (single layer) and +17 % (static ghosts) against "
+        "0.0554 m/s — the ghost method is clearly worse, as the paper finds, but how the "
+        "single-layer error falls with δ was not measured (see above).",
+        "",
+        "![case A velocity](validation/paper_A_velocity.png)",
+        "",
+    ]
     for png in sorted(DOCS.glob("paper_A_pressure_*.png")):
         lines.append(f"![case A pressure](validation/{png.name})")
     lines.append("")
@@ -361,15 +373,44 @@ def main(argv=None) -> int:
     lines = [
         "## Rigid bodies and the paper's cases",
         "",
-        "Produced by `python validation/paper_cases.py report` from the runs named in "
-        "each table (each made by `python validation/paper_cases.py run ...`, see "
-        "docs/validation.md).",
+        "Tables and figures: `python validation/paper_cases.py report`, from the run folders "
+        "named in each table. The runs (one Numba thread each, several at once on the shared "
+        "2-core machine, hence the long wall times):",
+        "",
+        "* `python validation/paper_cases.py run A --dx 2.5e-4 --threads 1` → `runs/paper/A_4000`."
+        " With the first contact defaults (ε = 1 δ, k = W/ε) this run stopped at t = 0.755 s, "
+        "when the disk overran the last fluid particle under it (gap 1.2 δ); the contact "
+        "defaults became ε = 3 δ, k = 10 W/ε, the t = 0.72 s checkpoint's case was updated to "
+        "them (the contact force is exactly zero until the gap falls below ε, at t ≈ 0.74 s, so "
+        "the run up to the checkpoint is the same) and it was resumed to 0.8 s.",
+        "* `python validation/paper_cases.py run A --ghost 2.5e-4 --threads 1` → "
+        "`runs/paper/A_4000_ghost` (first contact defaults; it reached 0.8 s).",
+        "* `python validation/paper_cases.py run C --threads 1` → `runs/paper/C_4000`.",
+        "* `python validation/paper_cases.py run B1 --end 0.35 --threads 1` and "
+        "`python validation/paper_cases.py run B --end 1.0 --threads 1` → `runs/paper/B1_5000`,"
+        " `runs/paper/B_5000`.",
+        "",
+        "**Not run in this session (compute):** case A at the paper's δ = 1/6000, 1/10000 and "
+        "1/15000 m and the ghost method at 1/10000 m — 0.9e9, 2.0e9 and 6.7e9 particle-steps, "
+        "≈ 0.8, 2 and 6 hours at the throughput measured here (docs/performance.md); the "
+        "commands are `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 1e-4 "
+        "6.666666666666667e-5 --ghost 1e-4`. So the convergence of case A with δ and the "
+        "paper-resolution comparison of the two boundary methods are still open; everything "
+        "below is at D/δ = 10 (cases A, C) and 10 (case B, δ = 2e-4 m instead of the paper's "
+        "8e-5 m).",
         "",
     ]
     report_a(lines)
     report_b(lines)
     report_c(lines)
-    (DOCS / "paper_cases.md").write_text("\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    (DOCS / "paper_cases.md").write_text(text)
+    # the same section in docs/validation.md replaces everything from its heading on
+    page = ROOT / "docs" / "validation.md"
+    head = "## Rigid bodies and the paper's cases"
+    old = page.read_text() if page.exists() else "# Validation\n\n"
+    keep = old.split(head)[0].rstrip() + "\n\n"
+    page.write_text(keep + text)
     print("\n".join(lines))
     return 0
 
