@@ -115,6 +115,8 @@ def _snapshot_near(out: Path, t: float):
     if not entries:
         return None
     k = int(np.argmin([abs(e[0] - t) for e in entries]))
+    if abs(entries[k][0] - t) > 0.03:  # the run has no snapshot near t (stopped earlier)
+        return None
     return entries[k][0], out / "snapshots" / entries[k][1]
 
 
@@ -245,16 +247,23 @@ def report_b(lines: list[str]) -> None:
         hist, info = _load(out)
         # the leading disk (released 2 cm below the other, so it settles as if alone)
         name = min(hist, key=lambda k: hist[k]["y"][0])
-        for d in (hist[name],):
-            m = d["time"] > 0.5 * d["time"][-1]
-            lines.append(
-                f"Single case-B disk (`{out.relative_to(ROOT)}`, body `{name}`, "
-                "released 2 cm = 10 radii below the other disk): "
-                f"terminal speed {-np.mean(d['vy'][m]):.4f} m/s over "
-                f"t > {0.5 * d['time'][-1]:.2f} s (paper's peak settling speed of the "
-                "pair ≈ 0.048 m/s)."
+        d = hist[name]
+        end = info["case"]["time"]["end"]
+        stopped = info["time"] < end - 1e-9
+        vy = -d["vy"]
+        k = int(np.argmax(vy))
+        lines.append(
+            f"Single case-B disk (`{out.relative_to(ROOT)}`, body `{name}`, released 2 cm = 10 "
+            f"radii below the other disk, δ = {info['case']['resolution']['dx']:.3g} m): "
+            f"settling speed {vy[-1]:.4f} m/s at t = {d['time'][-1]:.3f} s, maximum "
+            f"{vy[k]:.4f} m/s at t = {d['time'][k]:.3f} s"
+            + (
+                f"; **the run stopped unstable at t = {info['time']:.3f} s** (of {end} s)"
+                if stopped
+                else ""
             )
-            break
+            + ". The paper's peak settling speed of the pair is ≈ 0.048 m/s."
+        )
         lines.append("")
     for out in sorted(RUNS.glob("B_*")):
         if not (out / "run.json").exists():
@@ -266,11 +275,18 @@ def report_b(lines: list[str]) -> None:
         k = int(np.argmin(gap))
         swap = np.nonzero(up["y"] < lo["y"])[0]
         vmax = float(max(-lo["vy"].min(), -up["vy"].min()))
+        end = info["case"]["time"]["end"]
+        stop_note = (
+            f" **The run stopped unstable at t = {info['time']:.3f} s** (of {end} s): "
+            "the quantities below cover t ≤ that time."
+            if info["time"] < end - 1e-9
+            else ""
+        )
         lines += [
             f"### Case B — drafting, kissing, tumbling (`{out.relative_to(ROOT)}`)",
             "",
             f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
-            f"wall time {info['wall_time_s'] / 60:.1f} min.",
+            f"wall time {info['wall_time_s'] / 60:.1f} min.{stop_note}",
             "",
             "| quantity | rigidsph | paper |",
             "|---|---|---|",
