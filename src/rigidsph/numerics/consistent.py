@@ -200,6 +200,39 @@ def _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e,
             m[a, b] = m[b, a]
 
 
+@njit(cache=True, inline="always")
+def _system_2d(q3, t3, a4, binv, g, rhs):
+    """The 3×3 system Σ_s mult_s A_(s, row) X_s = −δ of B̂ in 2-D, written out (same result
+    as the table-driven loop of correction_kernel, without the index tables)."""
+    q0, q1, q2, q3_ = q3[0], q3[1], q3[2], q3[3]
+    t0, t1, t2, t3_ = t3[0], t3[1], t3[2], t3[3]
+    b00, b01, b10, b11 = binv[0, 0], binv[0, 1], binv[1, 0], binv[1, 1]
+    # v[s, f] = Σ_e Q_(s e) B_(e f)
+    v00 = q0 * b00 + q1 * b10
+    v01 = q0 * b01 + q1 * b11
+    v10 = q1 * b00 + q2 * b10
+    v11 = q1 * b01 + q2 * b11
+    v20 = q2 * b00 + q3_ * b10
+    v21 = q2 * b01 + q3_ * b11
+    # T(f, row) for rows (0,0), (0,1), (1,1)
+    tr0 = (t0, t1)
+    tr1 = (t1, t2)
+    tr2 = (t2, t3_)
+    # A₁(s, row) by the number of indices equal to 1
+    g[0, 0] = a4[0] + v00 * tr0[0] + v01 * tr0[1]
+    g[0, 1] = 2.0 * (a4[1] + v10 * tr0[0] + v11 * tr0[1])
+    g[0, 2] = a4[2] + v20 * tr0[0] + v21 * tr0[1]
+    g[1, 0] = a4[1] + v00 * tr1[0] + v01 * tr1[1]
+    g[1, 1] = 2.0 * (a4[2] + v10 * tr1[0] + v11 * tr1[1])
+    g[1, 2] = a4[3] + v20 * tr1[0] + v21 * tr1[1]
+    g[2, 0] = a4[2] + v00 * tr2[0] + v01 * tr2[1]
+    g[2, 1] = 2.0 * (a4[3] + v10 * tr2[0] + v11 * tr2[1])
+    g[2, 2] = a4[4] + v20 * tr2[0] + v21 * tr2[1]
+    rhs[0] = -1.0
+    rhs[1] = 0.0
+    rhs[2] = -1.0
+
+
 @njit(cache=True, parallel=True)
 def correction_kernel(
     lo,
@@ -257,7 +290,9 @@ def correction_kernel(
             for a in range(d):
                 for b in range(d):
                     B[i, a, b] = binv[a, b]
-            if want_bhat:
+            if want_bhat and d == 2:
+                _system_2d(q3, t3, a4, binv, g, rhs)
+            elif want_bhat:
                 # v[s, f] = Σ_e Q_{ab e} B_{e f} for s = (a, b)
                 for s in range(n2):
                     a = idx2[s, 0]
@@ -279,6 +314,7 @@ def correction_kernel(
                             acc += v[s, ff] * t3[map3[ff, c, dd]]
                         g[row, s] = mult2[s] * acc
                     rhs[row] = -1.0 if c == dd else 0.0
+            if want_bhat:
                 # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
                 trm = 0.0
                 for a in range(d):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .kernel import dwdr, sigma
+from .kernel import sigma
 
 
 @dataclass
@@ -161,6 +161,8 @@ def _pair_pass(
     n, d = x.shape
     h2 = h * h
     sig = sigma(h, d)
+    inv_h = 1.0 / h
+    c20 = -20.0 * sig * inv_h  # W'(r) = c20 q (1 − q)³ (kernel.dwdr without divisions)
     n0, n1, n2 = nc[0], nc[1], nc[2]
     a0, b0 = _axis_range(n0, sub[0])
     a1, b1 = _axis_range(n1, sub[1])
@@ -228,7 +230,9 @@ def _pair_pass(
                                     if d > 2:
                                         dxp[p, 2] = d2
                                     rp[p] = rr
-                                    dwp[p] = dwdr(rr, h, sig)
+                                    q_ = rr * inv_h
+                                    a_ = 1.0 - q_
+                                    dwp[p] = c20 * q_ * a_ * a_ * a_
                                     p += 1
                                 else:
                                     cnt += 1
