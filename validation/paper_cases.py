@@ -188,6 +188,8 @@ def report_a(lines: list[str]) -> None:
         t, vy = d["time"], d["vy"]
         dx = info["case"]["resolution"]["dx"]
         method = info["case"]["numerics"]["boundary"]
+        if info["time"] < info["case"]["time"]["end"] - 1e-9:
+            method += f" (stopped at t = {info['time']:.3f} s; `rigidsph resume {out.relative_to(ROOT)}` continues it)"
         v235 = float(np.interp(0.235, t, vy))
         mask = (t > 0.3) & (t < 0.6)
         vterm = float(-np.mean(vy[mask])) if mask.any() else float("nan")
