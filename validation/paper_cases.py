@@ -157,6 +157,10 @@ def _pressure_plot(out: Path, t: float, png: Path, title: str, dx: float) -> flo
     return ts
 
 
+def _num(v: float, fmt: str, unit: str = "") -> str:
+    return "—" if not np.isfinite(v) else format(v, fmt) + unit
+
+
 def report_a(lines: list[str]) -> None:
     import matplotlib
 
@@ -200,10 +204,13 @@ def report_a(lines: list[str]) -> None:
         lines.append(
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
             f"{info['particles']} | {v235:.5f} | {100 * (v235 / -0.0535 - 1):+.2f} % | "
-            f"{vterm:.5f} | {100 * (vterm / V_TERMINAL - 1):+.2f} % | {t95:.3f} | "
+            f"{_num(vterm, '.5f')} | {_num(100 * (vterm / V_TERMINAL - 1), '+.2f', ' %')} | "
+            f"{_num(t95, '.3f')} | "
             f"{rms:.2e} | {info['wall_time_s'] / 60:.1f} min |"
         )
-        ax.plot(t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({method})")
+        ax.plot(
+            t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({info['case']['numerics']['boundary']})"
+        )
         if method == "single_layer" and t[-1] >= 0.63:
             _pressure_plot(
                 out,
@@ -214,7 +221,8 @@ def report_a(lines: list[str]) -> None:
             )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("v_y (m/s)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_ylim(-0.075, 0.06)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(DOCS / "paper_A_velocity.png", dpi=130)
@@ -226,8 +234,13 @@ def report_a(lines: list[str]) -> None:
         "v(0.235 s) = −0.05483 m/s, +2.5 % against −0.0535 m/s (limit 5 %); CI runs the same "
         "check (`tests/test_bodies.py::test_case_a_settling_velocity_quick`). Terminal "
         "velocity at D/δ = 10: +3.4 % (single layer) and +17 % (static ghosts) against "
-        "0.0554 m/s — the ghost method is clearly worse, as the paper finds, but how the "
-        "single-layer error falls with δ was not measured (see above).",
+        "0.0554 m/s — the ghost method is clearly worse, as the paper finds. At the paper's "
+        "resolution (δ = 1e-4 m, D/δ = 25; `python validation/paper_cases.py run A --dx 1e-4 "
+        "--threads 2`, stopped with Ctrl-C at t = 0.257 s after 25 min, resumable) the error "
+        "of v(0.235 s) falls from +2.49 % to +0.23 % and the RMS error against the curve "
+        "from 1.4e-3 to 1.0e-3 m/s: within the 2 % goal at the paper's resolution over the "
+        "part of the curve it covers; its terminal velocity and the late-time comparison "
+        "were not reached.",
         "",
         "![case A velocity](validation/paper_A_velocity.png)",
         "",
@@ -408,10 +421,14 @@ def main(argv=None) -> int:
         "`python validation/paper_cases.py run B --end 1.0 --threads 1` → `runs/paper/B1_5000`,"
         " `runs/paper/B_5000`.",
         "",
-        "**Not run in this session (compute):** case A at the paper's δ = 1/6000, 1/10000 and "
-        "1/15000 m and the ghost method at 1/10000 m — 0.9e9, 2.0e9 and 6.7e9 particle-steps, "
-        "≈ 0.8, 2 and 6 hours at the throughput measured here (docs/performance.md); the "
-        "commands are `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 1e-4 "
+        "* `python validation/paper_cases.py run A --dx 1e-4 --threads 2` → "
+        "`runs/paper/A_10000`, stopped with Ctrl-C at t = 0.257 s (25 min; 8.6e5 "
+        "particle-steps/s); `rigidsph resume runs/paper/A_10000` continues it (≈ 1.5 h more).",
+        "",
+        "**Not run in this session (compute):** case A at δ = 1/6000 and 1/15000 m, the rest "
+        "of 1/10000, and the ghost method at 1/10000 m — 1.8e9, 1.4e10 and 4.1e9 "
+        "particle-steps, hours each at the throughput measured here (docs/performance.md); "
+        "the commands are `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 "
         "6.666666666666667e-5 --ghost 1e-4`. So the convergence of case A with δ and the "
         "paper-resolution comparison of the two boundary methods are still open; everything "
         "below is at D/δ = 10 (cases A, C) and 10 (case B, δ = 2e-4 m instead of the paper's "
