@@ -357,21 +357,28 @@ def gradient_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, f, out):
                 out[i, q, a] = s
 
 
+@njit(cache=True, inline="always")
+def bhat_sym(Bhat, i, d):
+    """Symmetric-contracted components of B̂_i: e·B̂·e = b00 x² + x y b01 + ... ."""
+    b00 = Bhat[i, 0, 0]
+    b01 = b02 = b11 = b12 = b22 = 0.0
+    if d > 1:
+        b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
+        b11 = Bhat[i, 1, 1]
+    if d > 2:
+        b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
+        b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
+        b22 = Bhat[i, 2, 2]
+    return b00, b01, b02, b11, b12, b22
+
+
 @njit(cache=True, parallel=True)
 def laplacian_kernel(lo, hi, start, nbr, dx, r, dw, vol, Bhat, f, gradf, out):
     """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for f (N, k)."""
     d = dx.shape[1]
     k = f.shape[1]
     for i in prange(lo, hi):
-        b00 = Bhat[i, 0, 0]
-        b01 = b02 = b11 = b12 = b22 = 0.0
-        if d > 1:
-            b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
-            b11 = Bhat[i, 1, 1]
-        if d > 2:
-            b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
-            b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
-            b22 = Bhat[i, 2, 2]
+        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
         for q in range(k):
             fi = f[i, q]
             g0 = gradf[i, q, 0]

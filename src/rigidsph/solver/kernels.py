@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from numba import njit, prange
 
+from ..numerics.consistent import bhat_sym
 from ..numerics.kernel import sigma, w
 
 
@@ -164,21 +165,6 @@ def wall_pressure_kernel(
         rho_out[i] = rho0 + (pb - p0) / c2
 
 
-@njit(cache=True, inline="always")
-def _bhat_sym(Bhat, i, d):
-    """Symmetric-contracted components of B̂_i: e·B̂·e = b00 x² + x y b01 + ... ."""
-    b00 = Bhat[i, 0, 0]
-    b01 = b02 = b11 = b12 = b22 = 0.0
-    if d > 1:
-        b01 = Bhat[i, 0, 1] + Bhat[i, 1, 0]
-        b11 = Bhat[i, 1, 1]
-    if d > 2:
-        b02 = Bhat[i, 0, 2] + Bhat[i, 2, 0]
-        b12 = Bhat[i, 1, 2] + Bhat[i, 2, 1]
-        b22 = Bhat[i, 2, 2]
-    return b00, b01, b02, b11, b12, b22
-
-
 @njit(cache=True, parallel=True)
 def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv_out, lapv_out):
     """⟨∇V⟩_i (s5) for i in [lo, hi) and, for fluid particles (i < nf), ⟨∇²V⟩_i (s14) from
@@ -217,7 +203,7 @@ def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gra
                 gradv_out[i, 2, a] = ba0 * g20 + ba1 * g21 + ba2 * g22
         if i >= nf:
             continue
-        b00, b01, b02, b11, b12, b22 = _bhat_sym(Bhat, i, d)
+        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
         l0 = 0.0
         l1 = 0.0
         l2 = 0.0
@@ -268,7 +254,7 @@ def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gr
         dc = 0.0
         pi = p[i]
         rhoi = rho[i]
-        b00, b01, b02, b11, b12, b22 = _bhat_sym(Bhat, i, d)
+        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
         for p_ in range(start[i], start[i + 1]):
             j = nbr[p_]
             x0 = dx[p_, 0]
