@@ -65,6 +65,7 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
     import numpy as np
 
     from rigidsph.numerics.consistent import correction_kernel, gradient_kernel, laplacian_kernel
+    from rigidsph.numerics.dims import dim_tag
     from rigidsph.numerics.kernel import DEFAULT_H_FACTOR
     from rigidsph.numerics.neighbours import NeighbourSearch, cell_sort_order
     from rigidsph.numerics.tensors import symmetric_tables
@@ -91,16 +92,18 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
     def corr():
         nl = state["nl"]
         correction_kernel(
-            0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, vol, *tables, True, B, Bhat, flag
+            0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, *tables, True, B, Bhat, flag
         )
 
     def grad():
         nl = state["nl"]
-        gradient_kernel(0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, vol, B, f, g)
+        gradient_kernel(dim_tag(dim), 0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, B, f, g)
 
     def lapl():
         nl = state["nl"]
-        laplacian_kernel(0, n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, vol, Bhat, f, g, lap)
+        laplacian_kernel(
+            dim_tag(dim), 0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, Bhat, f, g, lap
+        )
 
     row = {
         "n": n,

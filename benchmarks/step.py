@@ -34,7 +34,9 @@ def _child(dx: float, steps: int) -> dict:
     case = Case.from_toml(
         ROOT / "cases" / "single_disk.toml", overrides={"resolution.dx": dx, "time.end": 1.0}
     )
-    import rigidsph.solver.integrator  # noqa: F401  (imports and JIT caches before the baseline)
+    from rigidsph.solver.integrator import (
+        PAIR_VISITS_PER_STEP,
+    )  # (and JIT caches, before the baseline)
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     sim = Simulation(case.resolved, None)
@@ -56,9 +58,8 @@ def _child(dx: float, steps: int) -> dict:
         "wall_s": wall,
         "particle_steps_per_second": n * steps / wall,
         "pairs_per_particle": pairs / n,
-        # pair visits per step: correction + 2 stages × (velocity 2, pressure 1, rates 1)
-        # + shifting 2, plus the neighbour search's two sweeps over candidates (not counted)
-        "pair_interactions_per_second": pairs * 11 * steps / wall,
+        # pair visits per step (integrator.PAIR_VISITS_PER_STEP), neighbour search not counted
+        "pair_interactions_per_second": pairs * PAIR_VISITS_PER_STEP * steps / wall,
         "phase_seconds_per_step": {k: v / steps for k, v in st.timer.t.items()},
         "peak_rss_bytes_per_particle": (rss - rss0 * 1024) / n,
         "baseline_rss_bytes": rss0 * 1024,

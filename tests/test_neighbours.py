@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from rigidsph.numerics.kernel import kernel_derivative, sigma
+from rigidsph.numerics.kernel import kernel_derivative, kernel_derivative_over_r, sigma
 from rigidsph.numerics.neighbours import (
     NeighbourSearch,
     _grid,
@@ -125,8 +125,8 @@ def check_against_brute_force(nl, x, h, box=None, kdtree=True):
 
 
 def check_pair_data(nl, x, h, box=None):
-    """CSR layout, no self/duplicate pairs, dx = min-image(r_i − r_j), r = |dx|, dw = W'(r),
-    and symmetry (j ∈ N(i) ⟺ i ∈ N(j), with opposite dx)."""
+    """CSR layout, no self/duplicate pairs, dx = min-image(r_i − r_j), fw = W'(r)/r,
+    ir2 = 1/r² (r = |dx|), and symmetry (j ∈ N(i) ⟺ i ∈ N(j), with opposite dx)."""
     n, d = x.shape
     b = _box(box, d)
     start, nbr = nl.start, nl.nbr
@@ -134,7 +134,7 @@ def check_pair_data(nl, x, h, box=None):
     assert np.all(np.diff(start) >= 0)
     npairs = int(start[-1])
     assert nl.n_pairs == npairs
-    assert nbr.shape == (npairs,) and nl.r.shape == (npairs,) and nl.dw.shape == (npairs,)
+    assert nbr.shape == (npairs,) and nl.fw.shape == (npairs,) and nl.ir2.shape == (npairs,)
     assert nl.dx.shape == (npairs, d)
     i = np.repeat(np.arange(n), np.diff(start))
     j = nbr.astype(np.int64)
@@ -145,10 +145,17 @@ def check_pair_data(nl, x, h, box=None):
     scale = max(1.0, float(np.abs(x).max()) if n else 1.0)
     ref = min_image(x[i] - x[j], b)
     np.testing.assert_allclose(nl.dx, ref, rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(nl.r, np.sqrt((nl.dx**2).sum(axis=1)), rtol=1e-14, atol=0)
-    assert np.all(nl.r < h) and np.all(nl.r >= 0)
+    r = np.sqrt((nl.dx**2).sum(axis=1))
+    np.testing.assert_allclose(nl.r, r, rtol=1e-14, atol=0)
+    assert np.all(r < h) and np.all(r >= 0)
     np.testing.assert_allclose(
-        nl.dw, kernel_derivative(nl.r, h, d), rtol=1e-12, atol=1e-14 * sigma(h, d) / h
+        nl.fw, kernel_derivative_over_r(r, h, d), rtol=1e-12, atol=1e-14 * sigma(h, d) / h**2
+    )
+    pos = r > 0
+    np.testing.assert_allclose(nl.ir2[pos], 1.0 / r[pos] ** 2, rtol=1e-14, atol=0)
+    assert np.all(nl.ir2[~pos] == 0.0)
+    np.testing.assert_allclose(
+        nl.dw, kernel_derivative(r, h, d), rtol=1e-12, atol=1e-14 * sigma(h, d) / h
     )
     # symmetry with antisymmetric dx
     srt = np.argsort(key)
@@ -280,7 +287,8 @@ def test_single_particle(dim, box):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_two_coincident_particles(dim):
-    """Coincident particles are neighbours with dx = 0, r = 0, W'(0) = 0 (finite)."""
+    """Coincident particles are neighbours with dx = 0, r = 0, W'(0) = 0, finite W'/r and
+    1/r² stored as 0 (the pair has no direction and adds nothing to any operator)."""
     h = 0.1
     x = np.vstack([np.full((2, dim), 0.25), np.full((1, dim), 0.25 + 0.06)])
     nl = find_neighbours(x, h)
@@ -289,7 +297,9 @@ def test_two_coincident_particles(dim):
     p = nl.start[0]
     q = p + list(nl.nbr[nl.start[0] : nl.start[1]]).index(1)
     assert nl.r[q] == 0.0 and nl.dw[q] == 0.0 and np.all(nl.dx[q] == 0.0)
-    assert np.all(np.isfinite(nl.dw)) and np.all(np.isfinite(nl.dx))
+    assert nl.ir2[q] == 0.0
+    assert np.isclose(nl.fw[q], kernel_derivative_over_r(0.0, h, dim), rtol=1e-14, atol=0)
+    assert np.all(np.isfinite(nl.fw)) and np.all(np.isfinite(nl.ir2))
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -400,3 +410,36 @@ def test_property_same_pairs_as_brute_force(case):
     x, h, box = case
     nl = find_neighbours(x, h, box=box)
     check_against_brute_force(nl, x, h, box, kdtree=False)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("overflow", ["all", "some", "none"])
+def test_index_buffer_overflow_falls_back_to_a_second_sweep(dim, periodic, overflow):
+    """The counting sweep records up to `width` neighbour indices per particle and the store
+    pass reuses them; rows that overflow are searched again. Whatever the width — every row
+    overflowing (width 1), some (the median count: a dense cluster next to a sparse cloud),
+    none — the pair list is the brute-force one, in the same order as with the default width."""
+    rng = np.random.default_rng([41, dim, periodic])
+    h = 0.2
+    sparse = rng.random((150, dim))
+    dense = 0.5 + 0.1 * rng.random((60, dim))
+    x = np.vstack([sparse, dense])
+    box = np.ones(dim) if periodic else None
+    search = NeighbourSearch(dim, h, box)
+    ref = search.build(x)
+    ref = (ref.start.copy(), ref.nbr.copy(), ref.dx.copy(), ref.fw.copy(), ref.ir2.copy())
+    counts = np.diff(ref[0])
+    width = {"all": 1, "some": int(np.median(counts)), "none": int(counts.max())}[overflow]
+    search.width = width
+    nl = search.build(x)
+    if overflow == "some":
+        assert counts.max() > width and counts.min() <= width  # both paths taken
+    check_against_brute_force(nl, x, h, box)
+    check_pair_data(nl, x, h, box)
+    assert np.array_equal(nl.start, ref[0]) and np.array_equal(nl.nbr, ref[1])
+    np.testing.assert_allclose(nl.dx, ref[2], rtol=0, atol=1e-15)
+    # periodic dx differ by round-off (minimum image vs per-cell shift), so do W'/r and 1/r²
+    fw_scale = 20.0 * sigma(h, dim) / h**2  # |W'/r| at r = 0
+    np.testing.assert_allclose(nl.fw, ref[3], rtol=0, atol=1e-12 * fw_scale)
+    np.testing.assert_allclose(nl.ir2, ref[4], rtol=1e-12, atol=0)

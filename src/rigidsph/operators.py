@@ -26,6 +26,7 @@ from .numerics.consistent import (
     gradient_kernel,
     laplacian_kernel,
 )
+from .numerics.dims import dim_tag
 from .numerics.neighbours import NeighbourList, cell_sort_order, find_neighbours
 from .numerics.tensors import symmetric_tables
 
@@ -42,14 +43,15 @@ class SingularNeighbourhoodError(ValueError):
     """Raised when B or B̂ is undetermined at some particles (too few or collinear
     neighbours); ``particles`` holds their indices in the caller's ordering."""
 
-    def __init__(self, what: str, particles: np.ndarray):
+    def __init__(self, what: str, particles: np.ndarray, hint: str | None = None):
         self.particles = np.asarray(particles)
         shown = ", ".join(str(int(p)) for p in self.particles[:10])
         more = "" if self.particles.size <= 10 else f" (and {self.particles.size - 10} more)"
+        hint = hint or (
+            "their neighbourhoods (within h) are empty or degenerate — increase h or add neighbours"
+        )
         super().__init__(
-            f"{what} is singular at {self.particles.size} particle(s): {shown}{more}; "
-            "their neighbourhoods (within h) are empty or degenerate — increase h or "
-            "add neighbours"
+            f"{what} is singular at {self.particles.size} particle(s): {shown}{more}; {hint}"
         )
 
 
@@ -76,14 +78,22 @@ class _Prepared:
         self.flag = np.zeros(n, dtype=np.int8)
         t = symmetric_tables(d)
         nl = self.nl
+        same = nl.ir2 == 0.0  # coincident pairs: e_ij = 0/0 is undefined
+        if same.any():
+            i = np.repeat(np.arange(n), np.diff(nl.start))[same]
+            raise SingularNeighbourhoodError(
+                "the pair direction e_ij",
+                np.unique(self.order[i]),
+                "these particles coincide with a neighbour — remove the duplicates",
+            )
         correction_kernel(
             0,
             n,
             nl.start,
             nl.nbr,
             nl.dx,
-            nl.r,
-            nl.dw,
+            nl.fw,
+            nl.ir2,
             self.vol,
             *t,
             want_bhat,
@@ -116,7 +126,20 @@ class _Prepared:
     def grad(self, fs):
         nl = self.nl
         g = np.empty((self.n, fs.shape[1], self.d))
-        gradient_kernel(0, self.n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, self.vol, self.B, fs, g)
+        gradient_kernel(
+            dim_tag(self.d),
+            0,
+            self.n,
+            nl.start,
+            nl.nbr,
+            nl.dx,
+            nl.fw,
+            nl.ir2,
+            self.vol,
+            self.B,
+            fs,
+            g,
+        )
         return g
 
 
@@ -152,6 +175,8 @@ def laplacian(x, volume, f, h, box=None):
     g = p.grad(fs)
     nl = p.nl
     out = np.empty((p.n, fs.shape[1]))
-    laplacian_kernel(0, p.n, nl.start, nl.nbr, nl.dx, nl.r, nl.dw, p.vol, p.Bhat, fs, g, out)
+    laplacian_kernel(
+        dim_tag(p.d), 0, p.n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, p.vol, p.Bhat, fs, g, out
+    )
     out = p.unsort(out)
     return out[:, 0] if scalar else out

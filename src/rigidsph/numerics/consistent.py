@@ -1,7 +1,9 @@
 """Consistent SPH derivative operators (METHOD.md §3) as Numba kernels.
 
 All kernels act on the CSR pair list of :mod:`rigidsph.numerics.neighbours` (pair p of
-particle i holds r_ij = r_i − r_j, |r_ij| and W'(|r_ij|)), loop over particles i in
+particle i holds r_ij = r_i − r_j, F_ij = W'(r_ij)/r_ij and 1/r_ij²; with e = r_ij/r_ij every
+moment below is a polynomial in the components of r_ij times F or F/r², so no kernel
+divides or takes a root per pair), loop over particles i in
 [lo, hi) in parallel, and write only to row i of their outputs (no atomics), so that they
 translate one-to-one to GPU threads.
 
@@ -111,46 +113,44 @@ def _solve_inplace(g, rhs, n, ref):
 
 
 @njit(cache=True, inline="always")
-def _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4):
+def _accumulate_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, m, q3, t3, a4):
     """Moments of particle i's pairs in 2-D, accumulated in registers:
     M = −Σ ω W' r e e, Q = Σ ω W' eee, T = Σ ω W' r² eee, A1 = Σ ω W' r eeee
-    (component order of tensors.symmetric_tables(2))."""
+    (component order of tensors.symmetric_tables(2)). With F = W'/r and x = r e:
+    M = −Σ ωF xx, Q = Σ ωF/r² xxx, T = Σ ωF xxx, A1 = Σ ωF/r² xxxx."""
     m00 = m01 = m11 = 0.0
     q0 = q1 = q2 = q3_ = 0.0
     t0 = t1 = t2 = t3_ = 0.0
     a0 = a1 = a2 = a3 = a4_ = 0.0
     for p in range(start[i], start[i + 1]):
-        rr = r[p]
-        inv_r = 1.0 / rr
-        x = dx[p, 0] * inv_r
-        y = dx[p, 1] * inv_r
-        wv = vol[nbr[p]] * dw[p]
-        c4 = wv * rr
+        x = dx[p, 0]
+        y = dx[p, 1]
+        c = vol[nbr[p]] * fw[p]
         xx = x * x
         xy = x * y
         yy = y * y
-        m00 -= c4 * xx
-        m01 -= c4 * xy
-        m11 -= c4 * yy
+        m00 -= c * xx
+        m01 -= c * xy
+        m11 -= c * yy
         if want_bhat:
+            ci = c * ir2[p]
             xxx = xx * x
             xxy = xx * y
             xyy = x * yy
             yyy = yy * y
-            q0 += wv * xxx
-            q1 += wv * xxy
-            q2 += wv * xyy
-            q3_ += wv * yyy
-            c2 = c4 * rr
-            t0 += c2 * xxx
-            t1 += c2 * xxy
-            t2 += c2 * xyy
-            t3_ += c2 * yyy
-            a0 += c4 * xx * xx
-            a1 += c4 * xx * xy
-            a2 += c4 * xx * yy
-            a3 += c4 * xy * yy
-            a4_ += c4 * yy * yy
+            q0 += ci * xxx
+            q1 += ci * xxy
+            q2 += ci * xyy
+            q3_ += ci * yyy
+            t0 += c * xxx
+            t1 += c * xxy
+            t2 += c * xyy
+            t3_ += c * yyy
+            a0 += ci * xx * xx
+            a1 += ci * xx * xy
+            a2 += ci * xx * yy
+            a3 += ci * xy * yy
+            a4_ += ci * yy * yy
     m[0, 0] = m00
     m[0, 1] = m01
     m[1, 0] = m01
@@ -172,7 +172,7 @@ def _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4):
 
 
 @njit(cache=True, inline="always")
-def _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4):
+def _accumulate_generic(i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4):
     """Moments of particle i's pairs in any dimension (table-driven; used for 3-D)."""
     d = dx.shape[1]
     m[:, :] = 0.0
@@ -180,21 +180,20 @@ def _accumulate_generic(i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e,
     t3[:] = 0.0
     a4[:] = 0.0
     for p in range(start[i], start[i + 1]):
-        rr = r[p]
-        inv_r = 1.0 / rr
         for a in range(d):
-            e[a] = dx[p, a] * inv_r
-        wv = vol[nbr[p]] * dw[p]
+            e[a] = dx[p, a]
+        c = vol[nbr[p]] * fw[p]
+        ci = c * ir2[p]
         for a in range(d):
             for b in range(a, d):
-                m[a, b] -= wv * rr * e[a] * e[b]
+                m[a, b] -= c * e[a] * e[b]
         if want_bhat:
             for k in range(idx3.shape[0]):
                 mono = e[idx3[k, 0]] * e[idx3[k, 1]] * e[idx3[k, 2]]
-                q3[k] += wv * mono
-                t3[k] += wv * rr * rr * mono
+                q3[k] += ci * mono
+                t3[k] += c * mono
             for k in range(idx4.shape[0]):
-                a4[k] += wv * rr * e[idx4[k, 0]] * e[idx4[k, 1]] * e[idx4[k, 2]] * e[idx4[k, 3]]
+                a4[k] += ci * e[idx4[k, 0]] * e[idx4[k, 1]] * e[idx4[k, 2]] * e[idx4[k, 3]]
     for a in range(d):
         for b in range(a):
             m[a, b] = m[b, a]
@@ -233,6 +232,106 @@ def _system_2d(q3, t3, a4, binv, g, rhs):
     rhs[2] = -1.0
 
 
+@njit(cache=True, inline="always")
+def correction_scratch(d, n2, n3, n4):
+    """Per-work-item scratch arrays of `correction_row` (allocated once per block)."""
+    return (
+        np.empty((d, d)),
+        np.empty((d, d)),
+        np.empty(d),
+        np.empty(n3),
+        np.empty(n3),
+        np.empty(n4),
+        np.empty((n2, d)),
+        np.empty((n2, n2)),
+        np.empty(n2),
+    )
+
+
+@njit(cache=True, inline="always")
+def correction_row(
+    i,
+    start,
+    nbr,
+    dx,
+    fw,
+    ir2,
+    vol,
+    idx2,
+    map2,
+    mult2,
+    idx3,
+    map3,
+    idx4,
+    map4,
+    want_bhat,
+    scratch,
+    B,
+    Bhat,
+    flag,
+):
+    """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (METHOD §3)."""
+    d = dx.shape[1]
+    n2 = idx2.shape[0]
+    m, binv, e, q3, t3, a4, v, g, rhs = scratch
+    if d == 2:
+        _accumulate_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, m, q3, t3, a4)
+    else:
+        _accumulate_generic(
+            i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4
+        )
+    det = _invert_sym(m, binv, d)
+    f = 0
+    if not (abs(det) > SINGULAR_DET):
+        f |= 1
+        binv[:, :] = 0.0
+        for a in range(d):
+            binv[a, a] = 1.0
+    for a in range(d):
+        for b in range(d):
+            B[i, a, b] = binv[a, b]
+    if want_bhat and d == 2:
+        _system_2d(q3, t3, a4, binv, g, rhs)
+    elif want_bhat:
+        # v[s, f] = Σ_e Q_{ab e} B_{e f} for s = (a, b)
+        for s in range(n2):
+            a = idx2[s, 0]
+            b = idx2[s, 1]
+            for ff in range(d):
+                acc = 0.0
+                for ee in range(d):
+                    acc += q3[map3[a, b, ee]] * binv[ee, ff]
+                v[s, ff] = acc
+        # row ρ = (c, dd) symmetric pair, column s = (a, b):  Σ_s mult_s A_{ab c dd} X_s = −δ_{c dd}
+        for row in range(n2):
+            c = idx2[row, 0]
+            dd = idx2[row, 1]
+            for s in range(n2):
+                a = idx2[s, 0]
+                b = idx2[s, 1]
+                acc = a4[map4[a, b, c, dd]]
+                for ff in range(d):
+                    acc += v[s, ff] * t3[map3[ff, c, dd]]
+                g[row, s] = mult2[s] * acc
+            rhs[row] = -1.0 if c == dd else 0.0
+    if want_bhat:
+        # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
+        trm = 0.0
+        for a in range(d):
+            trm += m[a, a]
+        ok = _solve_inplace(g, rhs, n2, trm)
+        if not ok:
+            f |= 2
+            for a in range(d):
+                for b in range(d):
+                    Bhat[i, a, b] = 1.0 if a == b else 0.0
+        else:
+            for a in range(d):
+                for b in range(d):
+                    Bhat[i, a, b] = rhs[map2[a, b]]
+    flag[i] = f
+
+
 @njit(cache=True, parallel=True)
 def correction_kernel(
     lo,
@@ -240,8 +339,8 @@ def correction_kernel(
     start,
     nbr,
     dx,
-    r,
-    dw,
+    fw,
+    ir2,
     vol,
     idx2,
     map2,
@@ -255,94 +354,48 @@ def correction_kernel(
     Bhat,
     flag,
 ):
-    """B_i and (if want_bhat) B̂_i for i in [lo, hi) from one neighbour loop (METHOD §3)."""
+    """B_i and (if want_bhat) B̂_i for i in [lo, hi) (`correction_row`, METHOD §3)."""
     d = dx.shape[1]
-    n2 = idx2.shape[0]
-    n3 = idx3.shape[0]
-    n4 = idx4.shape[0]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
-        m = np.empty((d, d))
-        binv = np.empty((d, d))
-        e = np.empty(d)
-        q3 = np.empty(n3)
-        t3 = np.empty(n3)
-        a4 = np.empty(n4)
-        v = np.empty((n2, d))
-        g = np.empty((n2, n2))
-        rhs = np.empty(n2)
+        scratch = correction_scratch(d, idx2.shape[0], idx3.shape[0], idx4.shape[0])
         i0 = lo + blk * BLOCK
         i1 = min(hi, i0 + BLOCK)
         for i in range(i0, i1):
-            if d == 2:
-                _accumulate_2d(i, start, nbr, dx, r, dw, vol, want_bhat, m, q3, t3, a4)
-            else:
-                _accumulate_generic(
-                    i, start, nbr, dx, r, dw, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4
-                )
-            det = _invert_sym(m, binv, d)
-            f = 0
-            if not (abs(det) > SINGULAR_DET):
-                f |= 1
-                binv[:, :] = 0.0
-                for a in range(d):
-                    binv[a, a] = 1.0
-            for a in range(d):
-                for b in range(d):
-                    B[i, a, b] = binv[a, b]
-            if want_bhat and d == 2:
-                _system_2d(q3, t3, a4, binv, g, rhs)
-            elif want_bhat:
-                # v[s, f] = Σ_e Q_{ab e} B_{e f} for s = (a, b)
-                for s in range(n2):
-                    a = idx2[s, 0]
-                    b = idx2[s, 1]
-                    for ff in range(d):
-                        acc = 0.0
-                        for ee in range(d):
-                            acc += q3[map3[a, b, ee]] * binv[ee, ff]
-                        v[s, ff] = acc
-                # row ρ = (c, dd) symmetric pair, column s = (a, b):  Σ_s mult_s A_{ab c dd} X_s = −δ_{c dd}
-                for row in range(n2):
-                    c = idx2[row, 0]
-                    dd = idx2[row, 1]
-                    for s in range(n2):
-                        a = idx2[s, 0]
-                        b = idx2[s, 1]
-                        acc = a4[map4[a, b, c, dd]]
-                        for ff in range(d):
-                            acc += v[s, ff] * t3[map3[ff, c, dd]]
-                        g[row, s] = mult2[s] * acc
-                    rhs[row] = -1.0 if c == dd else 0.0
-            if want_bhat:
-                # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
-                trm = 0.0
-                for a in range(d):
-                    trm += m[a, a]
-                ok = _solve_inplace(g, rhs, n2, trm)
-                if not ok:
-                    f |= 2
-                    for a in range(d):
-                        for b in range(d):
-                            Bhat[i, a, b] = 1.0 if a == b else 0.0
-                else:
-                    for a in range(d):
-                        for b in range(d):
-                            Bhat[i, a, b] = rhs[map2[a, b]]
-            flag[i] = f
+            correction_row(
+                i,
+                start,
+                nbr,
+                dx,
+                fw,
+                ir2,
+                vol,
+                idx2,
+                map2,
+                mult2,
+                idx3,
+                map3,
+                idx4,
+                map4,
+                want_bhat,
+                scratch,
+                B,
+                Bhat,
+                flag,
+            )
 
 
 @njit(cache=True, parallel=True)
-def gradient_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, f, out):
-    """⟨∇f⟩_i = B_i · Σ_j ω_j (f_j − f_i) W'_ij e_ij for fields f (N, k) → out (N, k, d)."""
-    d = dx.shape[1]
+def gradient_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, B, f, out):
+    """⟨∇f⟩_i = B_i · Σ_j ω_j (f_j − f_i) F_ij r_ij for fields f (N, k) → out (N, k, d)."""
     k = f.shape[1]
     for i in prange(lo, hi):
+        d = len(dimt)  # compile-time dimension (see numerics.dims)
         for q in range(k):
             fi = f[i, q]
             g0 = g1 = g2 = 0.0
             for p in range(start[i], start[i + 1]):
-                c = vol[nbr[p]] * dw[p] / r[p] * (f[nbr[p], q] - fi)
+                c = vol[nbr[p]] * fw[p] * (f[nbr[p], q] - fi)
                 g0 += c * dx[p, 0]
                 if d > 1:
                     g1 += c * dx[p, 1]
@@ -373,11 +426,12 @@ def bhat_sym(Bhat, i, d):
 
 
 @njit(cache=True, parallel=True)
-def laplacian_kernel(lo, hi, start, nbr, dx, r, dw, vol, Bhat, f, gradf, out):
-    """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for f (N, k)."""
-    d = dx.shape[1]
+def laplacian_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, Bhat, f, gradf, out):
+    """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for f (N, k),
+    evaluated as Σ_j 2 ω_j F_ij (r·B̂_i·r)/r² [(f_i − f_j) − r_ij·⟨∇f⟩_i]."""
     k = f.shape[1]
     for i in prange(lo, hi):
+        d = len(dimt)  # compile-time dimension (see numerics.dims)
         b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
         for q in range(k):
             fi = f[i, q]
@@ -398,6 +452,5 @@ def laplacian_kernel(lo, hi, start, nbr, dx, r, dw, vol, Bhat, f, gradf, out):
                     x2 = dx[p, 2]
                     eg += x2 * g2
                     ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-                inv_r = 1.0 / r[p]
-                acc += vol[j] * dw[p] * ebe * inv_r * inv_r * inv_r * ((fi - f[j, q]) - eg)
+                acc += vol[j] * fw[p] * ir2[p] * ebe * ((fi - f[j, q]) - eg)
             out[i, q] = 2.0 * acc

@@ -1,7 +1,8 @@
 """Wendland C2 kernel with compact support radius h (METHOD.md §2, eq. s22).
 
 W(q) = σ (1 − q)^4 (1 + 4q) for q = r/h < 1, σ = 7/(π h²) in 2-D and 21/(2π h³) in 3-D.
-Its radial derivative is W'(r) = −20 σ q (1 − q)^3 / h.
+Its radial derivative is W'(r) = −20 σ q (1 − q)^3 / h, and W'(r)/r = −20 σ (1 − q)^3 / h² is
+finite at r = 0 (the pair weight the operators use: ∇_i W_ij = (W'/r) r_ij).
 """
 
 from __future__ import annotations
@@ -46,6 +47,16 @@ def dwdr(r, h, sig):
     return -20.0 * sig * q * a * a * a / h
 
 
+@njit(cache=True, inline="always")
+def dwdr_over_r(r, h, sig):
+    """W'(r)/r = −20 σ (1 − q)^3 / h² (finite at r = 0), so that ∇_i W_ij = (W'/r) r_ij."""
+    q = r / h
+    if q >= 1.0:
+        return 0.0
+    a = 1.0 - q
+    return -20.0 * sig * a * a * a / (h * h)
+
+
 def kernel_value(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     """Vectorised W(r) for tests and post-processing."""
     r = np.asarray(r, dtype=np.float64)
@@ -60,3 +71,11 @@ def kernel_derivative(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     q = r / h
     s = sigma(h, dim)
     return np.where(q < 1.0, -20.0 * s * q * (1.0 - q) ** 3 / h, 0.0)
+
+
+def kernel_derivative_over_r(r: np.ndarray, h: float, dim: int) -> np.ndarray:
+    """Vectorised W'(r)/r (finite at r = 0)."""
+    r = np.asarray(r, dtype=np.float64)
+    q = r / h
+    s = sigma(h, dim)
+    return np.where(q < 1.0, -20.0 * s * (1.0 - q) ** 3 / (h * h), 0.0)

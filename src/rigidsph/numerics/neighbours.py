@@ -2,8 +2,9 @@
 
 The result is a compressed pair list (CSR): the neighbours of particle i are
 ``nbr[start[i]:start[i+1]]``; for every pair p the geometry r_ij = r_i − r_j (minimum
-image on periodic axes), |r_ij| and W'(|r_ij|) is stored once, so that every operator
-pass of a step reads the same pair data (METHOD.md §1 notation). Self-pairs are excluded.
+image on periodic axes), the kernel weight F_ij = W'(r_ij)/r_ij (so ∇_i W_ij = F_ij r_ij) and
+1/r_ij² are stored once, so that every operator pass of a step reads the same pair data
+(METHOD.md §1 notation) and none of them divides. Self-pairs are excluded.
 All loops are Numba kernels free of Python objects.
 """
 
@@ -14,19 +15,23 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .dims import dim_tag
 from .kernel import sigma
 
 
 @dataclass
 class NeighbourList:
-    """Pairs within the support radius h: CSR ``start`` (N+1), ``nbr`` (P,), ``dx`` (P, d),
-    ``r`` (P,), ``dw`` (P,) = W'(r). ``cell_order`` is the counting-sort order by cell."""
+    """Pairs within the support radius h: CSR ``start`` (N+1), ``nbr`` (P,), ``dx`` (P, d)
+    = r_i − r_j, ``fw`` (P,) = W'(r)/r and ``ir2`` (P,) = 1/r² (0 for coincident particles, whose
+    pair then carries no direction and adds nothing to any operator). ``cell_order`` is the
+    counting-sort order by cell. ``r`` and ``dw`` = W'(r) are derived on request (not used
+    by the kernels)."""
 
     start: np.ndarray
     nbr: np.ndarray
     dx: np.ndarray
-    r: np.ndarray
-    dw: np.ndarray
+    fw: np.ndarray
+    ir2: np.ndarray
     h: float
     cell_order: np.ndarray
 
@@ -34,7 +39,18 @@ class NeighbourList:
     def n_pairs(self) -> int:
         return int(self.start[-1])
 
+    @property
+    def r(self) -> np.ndarray:
+        """|r_ij| per pair (computed from ``dx``)."""
+        return np.sqrt((self.dx * self.dx).sum(axis=1))
 
+    @property
+    def dw(self) -> np.ndarray:
+        """W'(|r_ij|) per pair (= F_ij |r_ij|)."""
+        return self.fw * self.r
+
+
+BUFFER_WIDTH = {1: 8, 2: 32, 3: 96}  # first guess of the neighbours per particle (h ≈ 2.6 δ)
 SUBCELLS = 2  # cells of size h/2 with a 5-cell stencil: 30 % fewer candidates than h-cells
 
 
@@ -148,26 +164,63 @@ def _gather_sorted(x, order, box, xs):
             xs[q, a] = xa
 
 
+@njit(cache=True, inline="always")
+def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p):
+    """Write pair p: neighbour j, r_ij = (d0, d1, d2), W'/r and 1/r² (0 when coincident)."""
+    nbr[p] = j
+    dxp[p, 0] = d0
+    if d > 1:
+        dxp[p, 1] = d1
+    if d > 2:
+        dxp[p, 2] = d2
+    a_ = 1.0 - np.sqrt(r2) * inv_h
+    fwp[p] = c20 * a_ * a_ * a_
+    ir2p[p] = 1.0 / r2 if r2 > 0.0 else 0.0
+
+
 @njit(cache=True, parallel=True)
 def _pair_pass(
-    x, xs, cell, cell_start, order, nc, sub, box, h, fill_mode, start, nbr, dxp, rp, dwp
+    dimt,
+    x,
+    xs,
+    cell,
+    cell_start,
+    order,
+    nc,
+    sub,
+    box,
+    h,
+    fill_mode,
+    start,
+    nbr,
+    dxp,
+    fwp,
+    ir2p,
+    buf,
 ):
-    """Count (fill_mode=False) or store (True) the pairs of every particle.
+    """Count (``fill_mode`` False) or store (True) the pairs of every particle.
 
     Candidates are read from ``xs``, the positions in cell order, so the inner loop streams
     through contiguous memory; rows of cells along axis 0 are scanned as one range; periodic
     images are handled by a per-cell shift instead of a per-pair minimum-image test.
+    While counting, the first ``buf.shape[1]`` neighbour indices of each particle are
+    recorded in ``buf`` so that the store pass (`_store_from_buffer`) need not search again;
+    a fill pass only visits the particles whose row overflowed that buffer.
     """
+    width = buf.shape[1]
     n, d = x.shape
     h2 = h * h
     sig = sigma(h, d)
     inv_h = 1.0 / h
-    c20 = -20.0 * sig * inv_h  # W'(r) = c20 q (1 − q)³ (kernel.dwdr without divisions)
+    c20 = -20.0 * sig * inv_h * inv_h  # W'(r)/r = c20 (1 − q)³ (kernel.dwdr_over_r)
     n0, n1, n2 = nc[0], nc[1], nc[2]
     a0, b0 = _axis_range(n0, sub[0])
     a1, b1 = _axis_range(n1, sub[1])
     a2, b2 = _axis_range(n2, sub[2])
     for i in prange(n):
+        d = len(dimt)  # compile-time dimension (numerics.dims)
+        if fill_mode and start[i + 1] - start[i] <= width:
+            continue
         cid = cell[i]
         c0 = cid % n0
         c1 = (cid // n0) % n1
@@ -222,22 +275,55 @@ def _pair_pass(
                             j = order[q]
                             if j != i:
                                 if fill_mode:
-                                    rr = np.sqrt(r2)
-                                    nbr[p] = j
-                                    dxp[p, 0] = d0
-                                    if d > 1:
-                                        dxp[p, 1] = d1
-                                    if d > 2:
-                                        dxp[p, 2] = d2
-                                    rp[p] = rr
-                                    q_ = rr * inv_h
-                                    a_ = 1.0 - q_
-                                    dwp[p] = c20 * q_ * a_ * a_ * a_
+                                    _store_pair(
+                                        p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p
+                                    )
                                     p += 1
                                 else:
+                                    if cnt < width:
+                                        buf[i, cnt] = j
                                     cnt += 1
         if not fill_mode:
             start[i + 1] = cnt
+
+
+@njit(cache=True, parallel=True)
+def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p):
+    """Store the pairs of every particle whose neighbours all fit in ``buf`` (the others
+    are stored by a fill pass of `_pair_pass`), with minimum-image r_ij on periodic axes."""
+    n, d = x.shape
+    width = buf.shape[1]
+    sig = sigma(h, d)
+    inv_h = 1.0 / h
+    c20 = -20.0 * sig * inv_h * inv_h
+    for i in prange(n):
+        d = len(dimt)
+        p0 = start[i]
+        cnt = start[i + 1] - p0
+        if cnt > width:
+            continue
+        xi0 = x[i, 0]
+        xi1 = x[i, 1] if d > 1 else 0.0
+        xi2 = x[i, 2] if d > 2 else 0.0
+        for k in range(cnt):
+            j = buf[i, k]
+            d0 = xi0 - x[j, 0]
+            if box[0] > 0.0:
+                d0 -= box[0] * np.round(d0 / box[0])
+            r2 = d0 * d0
+            d1 = 0.0
+            d2 = 0.0
+            if d > 1:
+                d1 = xi1 - x[j, 1]
+                if box[1] > 0.0:
+                    d1 -= box[1] * np.round(d1 / box[1])
+                r2 += d1 * d1
+            if d > 2:
+                d2 = xi2 - x[j, 2]
+                if box[2] > 0.0:
+                    d2 -= box[2] * np.round(d2 / box[2])
+                r2 += d2 * d2
+            _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p)
 
 
 class NeighbourSearch:
@@ -252,65 +338,88 @@ class NeighbourSearch:
         self.box = normalise_box(box, dim)
         self._cap = 0
         self._n = -1
+        self.width = BUFFER_WIDTH[dim]
+        self._dimt = dim_tag(dim)
 
     def _ensure(self, n: int):
-        if n != self._n:
+        if n != self._n or self._buf.shape[1] != self.width:
             self._cell = np.empty(n, dtype=np.int64)
             self._order = np.empty(n, dtype=np.int64)
             self._start = np.zeros(n + 1, dtype=np.int64)
             self._xs = np.empty((n, self.dim))
+            self._buf = np.empty((n, self.width), dtype=np.int32)
             self._n = n
 
-    def build(self, x: np.ndarray) -> NeighbourList:
-        """Find all pairs closer than h among the rows of ``x`` (N, d)."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
+    def _sweep(self, x, fill, nbr, dxp, fwp, ir2p):
+        g = self._g
+        _pair_pass(
+            self._dimt,
+            x,
+            self._xs,
+            self._cell,
+            g[0],
+            self._order,
+            g[1],
+            g[2],
+            self.box,
+            self.h,
+            fill,
+            self._start,
+            nbr,
+            dxp,
+            fwp,
+            ir2p,
+            self._buf,
+        )
+
+    def _count(self, x: np.ndarray) -> int:
+        """Cell list, counting sweep (recording indices in the buffer), prefix sum; returns
+        the largest count of one particle."""
         n = x.shape[0]
+        if self._n < 0:
+            self._buf = np.empty((0, self.width), dtype=np.int32)
         self._ensure(n)
         lo, cs, nc, sub = _grid(x, self.h, self.box)
         ncells = int(np.prod(nc))
         cell_start = np.empty(ncells + 1, dtype=np.int64)
         _cell_ids(x, lo, cs, nc, self.box, self._cell)
         _counting_sort(self._cell, ncells, cell_start, self._order)
+        self._g = (cell_start, nc, sub)
         start = self._start
         start[0] = 0
-        dummy_i = np.empty(0, dtype=np.int32)
-        dummy_f = np.empty((0, self.dim))
-        dummy_1 = np.empty(0)
         _gather_sorted(x, self._order, self.box, self._xs)
-
-        def sweep(fill, nbr, dxp, rp, dwp):
-            _pair_pass(
-                x,
-                self._xs,
-                self._cell,
-                cell_start,
-                self._order,
-                nc,
-                sub,
-                self.box,
-                self.h,
-                fill,
-                start,
-                nbr,
-                dxp,
-                rp,
-                dwp,
-            )
-
-        sweep(False, dummy_i, dummy_f, dummy_1, dummy_1)
+        d = self.dim
+        self._sweep(x, False, np.empty(0, np.int32), np.empty((0, d)), np.empty(0), np.empty(0))
+        most = int(start[1:].max()) if n else 0
         np.cumsum(start, out=start)
+        return most
+
+    def _adapt_width(self, most: int) -> None:
+        # the next build's buffer holds this build's fullest row with a margin (resized only
+        # when it overflowed or is more than twice too wide, so that steps do not allocate)
+        if most > self.width or self.width > 2 * most + 8:
+            self.width = max(8, int(1.25 * most) + 4)
+
+    def build(self, x: np.ndarray) -> NeighbourList:
+        """Find all pairs closer than h among the rows of ``x`` (N, d)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        most = self._count(x)
+        start = self._start
         npairs = int(start[-1])
         if npairs > self._cap or self._cap == 0:  # also allocate when there are no pairs
-            cap = int(npairs * 1.2) + 16
+            cap = int(npairs * 1.05) + 16  # pair counts drift by a few per cent at most
             self._nbr = np.empty(cap, dtype=np.int32)
             self._dx = np.empty((cap, self.dim))
-            self._r = np.empty(cap)
-            self._dw = np.empty(cap)
+            self._fw = np.empty(cap)
+            self._ir2 = np.empty(cap)
             self._cap = cap
         nbr, dxp = self._nbr[:npairs], self._dx[:npairs]
-        rp, dwp = self._r[:npairs], self._dw[:npairs]
-        sweep(True, nbr, dxp, rp, dwp)
-        return NeighbourList(start, nbr, dxp, rp, dwp, self.h, self._order)
+        fwp, ir2p = self._fw[:npairs], self._ir2[:npairs]
+        _store_from_buffer(self._dimt, x, self.box, self.h, start, self._buf, nbr, dxp, fwp, ir2p)
+        if most > self.width:
+            self._sweep(x, True, nbr, dxp, fwp, ir2p)  # only the rows that overflowed the buffer
+        self._adapt_width(most)
+        return NeighbourList(start, nbr, dxp, fwp, ir2p, self.h, self._order)
 
 
 def normalise_box(box, dim: int) -> np.ndarray:

@@ -172,8 +172,7 @@ def ghost_pair_forces(
     start,
     nbr,
     dx,
-    r,
-    dw,
+    fw,
     vol,
     rho,
     p,
@@ -210,14 +209,14 @@ def ghost_pair_forces(
             if i >= nf:
                 continue
             mi = rho[i] * vol[i]
-            rr = r[p_]
-            # ∇_i W_ig = W' (r_i − r_g)/r = −W' dx/r (dx = r_g − r_i for this pair)
+            r2 = dx[p_, 0] * dx[p_, 0] + dx[p_, 1] * dx[p_, 1]
+            # ∇_i W_ig = (W'/r)(r_i − r_g) = −F dx (dx = r_g − r_i for this pair)
             cp = -mi * mg * (p[i] / (rho[i] * rho[i]) + p[g] / (rho[g] * rho[g]))
-            gx = -dw[p_] * dx[p_, 0] / rr
-            gy = -dw[p_] * dx[p_, 1] / rr
+            gx = -fw[p_] * dx[p_, 0]
+            gy = -fw[p_] * dx[p_, 1]
             fgx += cp * gx
             fgy += cp * gy
-            cv = mi * mg * 2.0 * mu / (rho[i] * rho[g]) * dw[p_] * rr / (rr * rr + eta2)
+            cv = mi * mg * 2.0 * mu / (rho[i] * rho[g]) * fw[p_] * r2 / (r2 + eta2)
             gvx += cv * (v[i, 0] - v[g, 0])
             gvy += cv * (v[i, 1] - v[g, 1])
         # force on the solid = − force on the fluid

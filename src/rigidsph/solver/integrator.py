@@ -15,7 +15,8 @@ from collections import defaultdict
 import numpy as np
 from numba import njit, prange
 
-from ..numerics.consistent import FLAG_B, FLAG_BHAT, correction_kernel
+from ..numerics.consistent import FLAG_B, FLAG_BHAT
+from ..numerics.dims import dim_tag
 from ..numerics.neighbours import NeighbourSearch
 from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
@@ -24,6 +25,9 @@ from . import kernels as K
 from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
+# loops over the pair list per step: correction 1 + 2 stages × (velocity 2, pressure 1,
+# rates 1, which also sums the shifting geometry); the neighbour search comes on top
+PAIR_VISITS_PER_STEP = 9
 
 
 @njit(cache=True, parallel=True)
@@ -53,34 +57,18 @@ def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box
 
 
 @njit(cache=True, parallel=True)
-def _shift(nf, start, nbr, dx, r, h, coef, gradv, gradp, c2, x, v, rho, box, shift_out):
-    """Particle shifting (METHOD §8): δr_i = coef Σ_j (r̄_i²/r_ij²) e_ij, r̄_i the mean
+def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
+    """Particle shifting (METHOD §8): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric part
+    is ``shift`` on entry, from `kernels.rates_kernel`; on return it holds δr_i), r̄_i the mean
     neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²)."""
-    d = x.shape[1]
     for i in prange(nf):
-        n = start[i + 1] - start[i]
-        if n == 0:
-            for a in range(d):
-                shift_out[i, a] = 0.0
-            continue
-        rbar = 0.0
-        for p_ in range(start[i], start[i + 1]):
-            rbar += r[p_]
-        rbar /= n
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for p_ in range(start[i], start[i + 1]):
-            rr = r[p_]
-            c = rbar * rbar / (rr * rr * rr)
-            s0 += c * dx[p_, 0]
-            if d > 1:
-                s1 += c * dx[p_, 1]
-            if d > 2:
-                s2 += c * dx[p_, 2]
-        sh = (s0 * coef, s1 * coef, s2 * coef)
+        d = len(dimt)  # compile-time dimension (see numerics.dims)
+        s0 = shift[i, 0] * coef
+        s1 = shift[i, 1] * coef if d > 1 else 0.0
+        s2 = shift[i, 2] * coef if d > 2 else 0.0
+        sh = (s0, s1, s2)
         for a in range(d):
-            shift_out[i, a] = sh[a]
+            shift[i, a] = sh[a]
         # Taylor correction
         drho = 0.0
         for a in range(d):
@@ -119,6 +107,7 @@ class Stepper:
         n, d, S = system.n, pr.dim, system.solids.n
         self.search = NeighbourSearch(d, pr.h, pr.box if np.any(pr.box > 0) else None)
         self.tables = symmetric_tables(d)
+        self.dimt = dim_tag(d)
         self.B = np.empty((n, d, d))
         self.Bhat = np.empty((n, d, d))
         self.flag = np.zeros(n, dtype=np.int8)
@@ -128,6 +117,7 @@ class Stepper:
         self.dcomp = np.zeros(n)
         self.v0 = np.empty((n, d))
         self.rho0 = np.empty(n)
+        self.inv_rho = np.empty(n)
         self.dv = [np.zeros((n, d)), np.zeros((n, d))]
         self.drho = [np.zeros(n), np.zeros(n)]
         self.p_out = np.empty(n)
@@ -150,16 +140,21 @@ class Stepper:
         self.nl = None
 
     # ------------------------------------------------------------------ rates
-    def _rates(self, stage: int, dt: float, t: float) -> None:
+    def _rates(self, stage: int, dt: float, t: float, velocity_done: bool = False) -> None:
+        """Rates of one stage; ``velocity_done``: the velocity pass already ran (fused with
+        the correction tensors, stage 1)."""
         s = self.sys
         pr = s.params
         nl = self.nl
         nf, n = s.nf, s.n
-        args = (nl.start, nl.nbr, nl.dx, nl.r, nl.dw, s.vol)
+        args = (nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, s.vol)
         tm = self.timer
         t0 = time.perf_counter()
-        K.velocity_pass_kernel(0, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, self.lapv)
-        t0 = tm.add("velocity_pass", t0)
+        if not velocity_done:
+            K.velocity_pass_kernel(
+                self.dimt, 0, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, self.lapv
+            )
+            t0 = tm.add("velocity_pass", t0)
         if pr.boundary == "single_layer" and n > nf:
             K.wall_pressure_kernel(
                 nf,
@@ -185,18 +180,25 @@ class Stepper:
             s.p[nf:] = self.p_out[nf:]
             s.rho[nf:] = self.rho_out[nf:]
             t0 = tm.add("wall_pressure", t0)
-        K.pressure_pass_kernel(0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp, self.dcomp)
+        K.pressure_pass_kernel(
+            self.dimt, 0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp, self.dcomp
+        )
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
 
-        def rates(lo, hi, modified, momentum):
+        want_shift = stage == 0 and pr.shifting and pr.beta > 0.0
+        np.divide(1.0, s.rho, out=self.inv_rho)
+
+        def rates(lo, hi, modified, momentum, shift):
             K.rates_kernel(
+                self.dimt,
                 lo,
                 hi,
                 nf,
                 *args,
                 self.B,
                 s.rho,
+                self.inv_rho,
                 self.gradv,
                 self.gradp,
                 self.lapv,
@@ -206,16 +208,18 @@ class Stepper:
                 dt,
                 modified,
                 momentum,
+                shift,
                 dv,
                 dr,
+                self.shift,
             )
 
-        rates(0, nf, pr.modified_continuity, True)
+        rates(0, nf, pr.modified_continuity, True, want_shift)
         if pr.boundary == "static_ghost" and n > nf:
             # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
             # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
             # compact term of the modified equation made them blow up within 200 steps
-            rates(nf, n, False, False)
+            rates(nf, n, False, False, False)
         t0 = tm.add("continuity", t0)
         self._body_forces(t)
         tm.add("bodies", t0)
@@ -255,8 +259,7 @@ class Stepper:
                 nl.start,
                 nl.nbr,
                 nl.dx,
-                nl.r,
-                nl.dw,
+                nl.fw,
                 s.vol,
                 s.rho,
                 s.p,
@@ -374,31 +377,38 @@ class Stepper:
         self.nl = nl = self.search.build(s.x)
         self.pairs_total += nl.n_pairs
         t0 = tm.add("neighbours", t0)
-        correction_kernel(
-            0,
-            n,
-            nl.start,
-            nl.nbr,
-            nl.dx,
-            nl.r,
-            nl.dw,
-            s.vol,
-            *self.tables,
-            True,
-            self.B,
-            self.Bhat,
-            self.flag,
-        )
-        t0 = tm.add("correction", t0)
         nrho = n if pr.boundary == "static_ghost" else nf
         self.v0[:nf] = s.v[:nf]
         self.rho0[:nrho] = s.rho[:nrho]
         st0 = sol.copy_state()
         free = sol.free_indices()
-        # ---- stage 1: rates at step n (solid accelerations a_b: latest known, §6.1)
+        # ---- stage 1: rates at step n (solid accelerations a_b: latest known, §6.1). The
+        # solid velocities are set first, so that the correction tensors and the first
+        # velocity pass run as one sweep over the pairs.
         sol.apply_prescribed(t)
         self._solid_kinematics(False)
-        self._rates(0, dt, t)
+        t0 = time.perf_counter()
+        K.correction_velocity_kernel(
+            self.dimt,
+            0,
+            n,
+            nf,
+            nl.start,
+            nl.nbr,
+            nl.dx,
+            nl.fw,
+            nl.ir2,
+            s.vol,
+            *self.tables,
+            self.B,
+            self.Bhat,
+            self.flag,
+            s.v,
+            self.gradv,
+            self.lapv,
+        )
+        t0 = tm.add("correction_velocity", t0)
+        self._rates(0, dt, t, velocity_done=True)
         A1, al1 = self._body_accel()
         t0 = time.perf_counter()
         _axpy_state(0, nrho, self.v0, self.rho0, self.dv[0], self.drho[0], dt, s.v, s.rho, nf)
@@ -450,14 +460,11 @@ class Stepper:
             vmax = float(np.sqrt((s.v[:nf] ** 2).sum(axis=1).max())) if nf else 0.0
             coef = pr.beta * vmax * dt
             if coef > 0.0:
-                _shift(
+                _apply_shift(
+                    self.dimt,
                     nf,
-                    nl.start,
-                    nl.nbr,
-                    nl.dx,
-                    nl.r,
-                    pr.h,
                     coef,
+                    self.shift,
                     self.gradv,
                     self.gradp,
                     pr.c * pr.c,
@@ -465,8 +472,9 @@ class Stepper:
                     s.v,
                     s.rho,
                     self.box,
-                    self.shift,
                 )
+            else:
+                self.shift[:nf] = 0.0
             t0 = tm.add("shifting", t0)
         self._solid_kinematics(True)
         self._keep_clear()

@@ -11,14 +11,17 @@ D. ``rates_kernel`` on fluid (and ghost) particles: D_wide, ⟨∇·V⟩ and the
    dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + g_eff + f,  dρ/dt = −ρ[⟨∇·V⟩ + Δt (D_wide − D_compact)],
    and, when asked, the particle-shifting displacement of §8 (Xu et al. 2009).
 
-Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles.
+Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles. Pair data
+(``dx`` = r_ij, ``fw`` = W'/r, ``ir2`` = 1/r²) as in :mod:`rigidsph.numerics.neighbours`.
 """
 
 from __future__ import annotations
 
+import math
+
 from numba import njit, prange
 
-from ..numerics.consistent import bhat_sym
+from ..numerics.consistent import BLOCK, bhat_sym, correction_row, correction_scratch
 from ..numerics.kernel import sigma, w
 
 
@@ -30,8 +33,8 @@ def wall_pressure_kernel(
     start,
     nbr,
     dx,
-    r,
-    dw,
+    fw,
+    ir2,
     vol,
     B,
     h,
@@ -72,7 +75,10 @@ def wall_pressure_kernel(
             j = nbr[p_]
             if j >= nf:
                 continue
-            wk = w(r[p_], h, sig)
+            r2 = dx[p_, 0] * dx[p_, 0]
+            for a in range(1, d):
+                r2 += dx[p_, a] * dx[p_, a]
+            wk = w(math.sqrt(r2), h, sig)
             wsum += wk
             for q in range(d):
                 lapv_out[i, q] += wk * lapv[j, q]
@@ -88,7 +94,7 @@ def wall_pressure_kernel(
                 j = nbr[p_]
                 if j >= nf:
                     continue
-                c = -vol[j] * dw[p_] / r[p_]
+                c = -vol[j] * fw[p_]
                 x0 = dx[p_, 0]
                 x1 = dx[p_, 1] if d > 1 else 0.0
                 x2 = dx[p_, 2] if d > 2 else 0.0
@@ -151,7 +157,7 @@ def wall_pressure_kernel(
                 proj += dx[p_, 1] * bn1
             if d > 2:
                 proj += dx[p_, 2] * bn2
-            cj = vol[j] * dw[p_] / r[p_] * proj / (0.5 * (rb + rho[j]))
+            cj = vol[j] * fw[p_] * proj / (0.5 * (rb + rho[j]))
             sc += cj
             scp += cj * p[j]
         rhs = 0.0
@@ -165,86 +171,172 @@ def wall_pressure_kernel(
         rho_out[i] = rho0 + (pb - p0) / c2
 
 
-@njit(cache=True, parallel=True)
-def velocity_pass_kernel(lo, hi, nf, start, nbr, dx, r, dw, vol, B, Bhat, v, gradv_out, lapv_out):
-    """⟨∇V⟩_i (s5) for i in [lo, hi) and, for fluid particles (i < nf), ⟨∇²V⟩_i (s14) from
-    the same pairs while they are in cache (the Laplacian needs ⟨∇V⟩_i itself)."""
-    d = dx.shape[1]
-    for i in prange(lo, hi):
-        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        for p_ in range(start[i], start[i + 1]):
-            j = nbr[p_]
-            c = vol[j] * dw[p_] / r[p_]
-            x0 = dx[p_, 0]
-            x1 = dx[p_, 1] if d > 1 else 0.0
-            x2 = dx[p_, 2] if d > 2 else 0.0
-            dv0 = c * (v[j, 0] - v[i, 0])
-            g00 += dv0 * x0
-            g01 += dv0 * x1
-            g02 += dv0 * x2
-            if d > 1:
-                dv1 = c * (v[j, 1] - v[i, 1])
-                g10 += dv1 * x0
-                g11 += dv1 * x1
-                g12 += dv1 * x2
-            if d > 2:
-                dv2 = c * (v[j, 2] - v[i, 2])
-                g20 += dv2 * x0
-                g21 += dv2 * x1
-                g22 += dv2 * x2
-        for a in range(d):
-            ba0 = B[i, a, 0]
-            ba1 = B[i, a, 1] if d > 1 else 0.0
-            ba2 = B[i, a, 2] if d > 2 else 0.0
-            gradv_out[i, 0, a] = ba0 * g00 + ba1 * g01 + ba2 * g02
-            if d > 1:
-                gradv_out[i, 1, a] = ba0 * g10 + ba1 * g11 + ba2 * g12
-            if d > 2:
-                gradv_out[i, 2, a] = ba0 * g20 + ba1 * g21 + ba2 * g22
-        if i >= nf:
-            continue
-        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
-        l0 = 0.0
-        l1 = 0.0
-        l2 = 0.0
-        for p_ in range(start[i], start[i + 1]):
-            j = nbr[p_]
-            x0 = dx[p_, 0]
-            x1 = dx[p_, 1] if d > 1 else 0.0
-            x2 = dx[p_, 2] if d > 2 else 0.0
-            inv_r = 1.0 / r[p_]
-            ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-            cl = 2.0 * vol[j] * dw[p_] * ebe * inv_r * inv_r * inv_r
-            rg = x0 * gradv_out[i, 0, 0]
-            if d > 1:
-                rg += x1 * gradv_out[i, 0, 1]
-            if d > 2:
-                rg += x2 * gradv_out[i, 0, 2]
-            l0 += cl * ((v[i, 0] - v[j, 0]) - rg)
-            if d > 1:
-                rg = x0 * gradv_out[i, 1, 0] + x1 * gradv_out[i, 1, 1]
-                if d > 2:
-                    rg += x2 * gradv_out[i, 1, 2]
-                l1 += cl * ((v[i, 1] - v[j, 1]) - rg)
-            if d > 2:
-                rg = x0 * gradv_out[i, 2, 0] + x1 * gradv_out[i, 2, 1] + x2 * gradv_out[i, 2, 2]
-                l2 += cl * ((v[i, 2] - v[j, 2]) - rg)
-        lapv_out[i, 0] = l0
+@njit(cache=True, inline="always")
+def velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out):
+    """⟨∇V⟩_i (s5) and, for a fluid particle (i < nf), ⟨∇²V⟩_i (s14) from the same pairs
+    while they are in cache (the Laplacian needs ⟨∇V⟩_i itself)."""
+    d = len(dimt)  # compile-time dimension (see numerics.dims)
+    vi0 = v[i, 0]
+    vi1 = v[i, 1] if d > 1 else 0.0
+    vi2 = v[i, 2] if d > 2 else 0.0
+    g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+    for p_ in range(start[i], start[i + 1]):
+        j = nbr[p_]
+        c = vol[j] * fw[p_]
+        x0 = dx[p_, 0]
+        x1 = dx[p_, 1] if d > 1 else 0.0
+        x2 = dx[p_, 2] if d > 2 else 0.0
+        dv0 = c * (v[j, 0] - vi0)
+        g00 += dv0 * x0
+        g01 += dv0 * x1
+        g02 += dv0 * x2
         if d > 1:
-            lapv_out[i, 1] = l1
+            dv1 = c * (v[j, 1] - vi1)
+            g10 += dv1 * x0
+            g11 += dv1 * x1
+            g12 += dv1 * x2
         if d > 2:
-            lapv_out[i, 2] = l2
+            dv2 = c * (v[j, 2] - vi2)
+            g20 += dv2 * x0
+            g21 += dv2 * x1
+            g22 += dv2 * x2
+    # G[q, a] = Σ_b B[a, b] g[q, b], kept in registers for the Laplacian loop
+    G00 = G01 = G02 = G10 = G11 = G12 = G20 = G21 = G22 = 0.0
+    ba0 = B[i, 0, 0]
+    ba1 = B[i, 0, 1] if d > 1 else 0.0
+    ba2 = B[i, 0, 2] if d > 2 else 0.0
+    G00 = ba0 * g00 + ba1 * g01 + ba2 * g02
+    G10 = ba0 * g10 + ba1 * g11 + ba2 * g12
+    G20 = ba0 * g20 + ba1 * g21 + ba2 * g22
+    if d > 1:
+        ba0 = B[i, 1, 0]
+        ba1 = B[i, 1, 1]
+        ba2 = B[i, 1, 2] if d > 2 else 0.0
+        G01 = ba0 * g00 + ba1 * g01 + ba2 * g02
+        G11 = ba0 * g10 + ba1 * g11 + ba2 * g12
+        G21 = ba0 * g20 + ba1 * g21 + ba2 * g22
+    if d > 2:
+        ba0 = B[i, 2, 0]
+        ba1 = B[i, 2, 1]
+        ba2 = B[i, 2, 2]
+        G02 = ba0 * g00 + ba1 * g01 + ba2 * g02
+        G12 = ba0 * g10 + ba1 * g11 + ba2 * g12
+        G22 = ba0 * g20 + ba1 * g21 + ba2 * g22
+    gradv_out[i, 0, 0] = G00
+    if d > 1:
+        gradv_out[i, 0, 1] = G01
+        gradv_out[i, 1, 0] = G10
+        gradv_out[i, 1, 1] = G11
+    if d > 2:
+        gradv_out[i, 0, 2] = G02
+        gradv_out[i, 1, 2] = G12
+        gradv_out[i, 2, 0] = G20
+        gradv_out[i, 2, 1] = G21
+        gradv_out[i, 2, 2] = G22
+    if i >= nf:
+        return
+    b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
+    l0 = 0.0
+    l1 = 0.0
+    l2 = 0.0
+    for p_ in range(start[i], start[i + 1]):
+        j = nbr[p_]
+        x0 = dx[p_, 0]
+        x1 = dx[p_, 1] if d > 1 else 0.0
+        x2 = dx[p_, 2] if d > 2 else 0.0
+        ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
+        cl = 2.0 * vol[j] * fw[p_] * ir2[p_] * ebe
+        l0 += cl * ((vi0 - v[j, 0]) - (x0 * G00 + x1 * G01 + x2 * G02))
+        if d > 1:
+            l1 += cl * ((vi1 - v[j, 1]) - (x0 * G10 + x1 * G11 + x2 * G12))
+        if d > 2:
+            l2 += cl * ((vi2 - v[j, 2]) - (x0 * G20 + x1 * G21 + x2 * G22))
+    lapv_out[i, 0] = l0
+    if d > 1:
+        lapv_out[i, 1] = l1
+    if d > 2:
+        lapv_out[i, 2] = l2
 
 
 @njit(cache=True, parallel=True)
-def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gradp_out, dcomp_out):
+def velocity_pass_kernel(
+    dimt, lo, hi, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out
+):
+    """`velocity_row` for every particle in [lo, hi)."""
+    for i in prange(lo, hi):
+        velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out)
+
+
+@njit(cache=True, parallel=True)
+def correction_velocity_kernel(
+    dimt,
+    lo,
+    hi,
+    nf,
+    start,
+    nbr,
+    dx,
+    fw,
+    ir2,
+    vol,
+    idx2,
+    map2,
+    mult2,
+    idx3,
+    map3,
+    idx4,
+    map4,
+    B,
+    Bhat,
+    flag,
+    v,
+    gradv_out,
+    lapv_out,
+):
+    """B_i, B̂_i (`consistent.correction_row`) and then the first stage's `velocity_row` of
+    each particle in one sweep, so that the velocity pass finds the pairs still in cache."""
+    d = dx.shape[1]
+    nblk = (hi - lo + BLOCK - 1) // BLOCK
+    for blk in prange(nblk):
+        scratch = correction_scratch(d, idx2.shape[0], idx3.shape[0], idx4.shape[0])
+        i0 = lo + blk * BLOCK
+        i1 = min(hi, i0 + BLOCK)
+        for i in range(i0, i1):
+            correction_row(
+                i,
+                start,
+                nbr,
+                dx,
+                fw,
+                ir2,
+                vol,
+                idx2,
+                map2,
+                mult2,
+                idx3,
+                map3,
+                idx4,
+                map4,
+                True,
+                scratch,
+                B,
+                Bhat,
+                flag,
+            )
+            velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out)
+
+
+@njit(cache=True, parallel=True)
+def pressure_pass_kernel(
+    dimt, lo, hi, start, nbr, dx, fw, ir2, vol, B, Bhat, rho, p, gradp_out, dcomp_out
+):
     """⟨∇P⟩ (s5) and D_compact (s18) for particles in [lo, hi), one loop.
 
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
     linear in ⟨∇P⟩_i is accumulated as a vector and contracted once ⟨∇P⟩_i is known.
     """
-    d = dx.shape[1]
     for i in prange(lo, hi):
+        d = len(dimt)  # compile-time dimension (see numerics.dims)
         gp0 = 0.0
         gp1 = 0.0
         gp2 = 0.0
@@ -260,14 +352,13 @@ def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gr
             x0 = dx[p_, 0]
             x1 = dx[p_, 1] if d > 1 else 0.0
             x2 = dx[p_, 2] if d > 2 else 0.0
-            inv_r = 1.0 / r[p_]
-            wv = vol[j] * dw[p_]
-            c = wv * inv_r * (p[j] - pi)
+            wv = vol[j] * fw[p_]
+            c = wv * (p[j] - pi)
             gp0 += c * x0
             gp1 += c * x1
             gp2 += c * x2
             ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-            cl = 2.0 * wv * ebe * inv_r * inv_r * inv_r  # 2 ω W' (e·B̂·e) / r
+            cl = 2.0 * wv * ir2[p_] * ebe  # 2 ω W' (e·B̂·e) / r
             dc += cl * (pi - p[j]) / (0.5 * (rhoi + rho[j]))
             se0 += cl * x0
             se1 += cl * x1
@@ -290,17 +381,19 @@ def pressure_pass_kernel(lo, hi, start, nbr, dx, r, dw, vol, B, Bhat, rho, p, gr
 
 @njit(cache=True, parallel=True)
 def rates_kernel(
+    dimt,
     lo,
     hi,
     nf,
     start,
     nbr,
     dx,
-    r,
-    dw,
+    fw,
+    ir2,
     vol,
     B,
     rho,
+    inv_rho,
     gradv,
     gradp,
     lapv,
@@ -310,35 +403,58 @@ def rates_kernel(
     dt_filter,
     modified,
     momentum,
+    want_shift,
     dvdt,
     drhodt,
+    shift_geom,
 ):
     """Final rates for particles in [lo, hi) (METHOD §4, §5).
 
     D_wide,i = Σ_j ω_j (⟨∇P⟩_j/ρ_j − ⟨∇P⟩_i/ρ_i) · B_i·∇W_ij (s17);
     dρ/dt = −ρ_i[⟨∇·V⟩_i + Δt (D_wide − D_compact)] when ``modified``, else −ρ_i⟨∇·V⟩_i;
     dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + accel_extra (only when ``momentum``; ghosts: False).
+    ``inv_rho`` = 1/ρ per particle (one division per particle instead of one per pair).
+
+    With ``want_shift``, the same pair loop also stores the geometric part of the particle
+    shifting of §8 (Xu et al. 2009) for the fluid particles (i < nf):
+    shift_geom_i = r̄_i² Σ_j r_ij/r_ij³, r̄_i = Σ_j r_ij / N_i, so that the shift itself,
+    β V_max Δt · shift_geom_i, needs no pair pass of its own (the pairs are frozen for the
+    step, so this equals the shift computed from them after the corrector).
     """
-    d = dx.shape[1]
     for i in prange(lo, hi):
+        d = len(dimt)  # compile-time dimension (see numerics.dims)
         rhoi = rho[i]
         div = 0.0
         for a in range(d):
             div += gradv[i, a, a]
         dwide = 0.0
-        if modified:
+        shift_here = want_shift and i < nf
+        if modified or shift_here:
             # D_wide = B_i : Σ_j ω_j W'_ij/r_ij (G_j − G_i) ⊗ r_ij with G = ⟨∇P⟩/ρ
             gi0 = gradp[i, 0, 0] / rhoi
             gi1 = gradp[i, 0, 1] / rhoi if d > 1 else 0.0
             gi2 = gradp[i, 0, 2] / rhoi if d > 2 else 0.0
             t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
+            rsum = 0.0
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
             for p_ in range(start[i], start[i + 1]):
-                j = nbr[p_]
-                c = vol[j] * dw[p_] / r[p_]
-                inv_rj = 1.0 / rho[j]
                 x0 = dx[p_, 0]
                 x1 = dx[p_, 1] if d > 1 else 0.0
                 x2 = dx[p_, 2] if d > 2 else 0.0
+                if shift_here:
+                    ir = math.sqrt(ir2[p_])  # 1/r (0 for a coincident pair)
+                    rsum += (x0 * x0 + x1 * x1 + x2 * x2) * ir
+                    c3 = ir2[p_] * ir
+                    s0 += c3 * x0
+                    s1 += c3 * x1
+                    s2 += c3 * x2
+                if not modified:
+                    continue
+                j = nbr[p_]
+                c = vol[j] * fw[p_]
+                inv_rj = inv_rho[j]  # 1/ρ_j, precomputed per particle
                 g0 = c * (gradp[j, 0, 0] * inv_rj - gi0)
                 t00 += g0 * x0
                 t01 += g0 * x1
@@ -364,6 +480,15 @@ def rates_kernel(
                     + B[i, 2, 1] * t21
                     + B[i, 2, 2] * t22
                 )
+            if shift_here:
+                cnt = start[i + 1] - start[i]
+                rbar = rsum / cnt if cnt > 0 else 0.0
+                rb2 = rbar * rbar
+                shift_geom[i, 0] = rb2 * s0
+                if d > 1:
+                    shift_geom[i, 1] = rb2 * s1
+                if d > 2:
+                    shift_geom[i, 2] = rb2 * s2
         if modified:
             drhodt[i] = -rhoi * (div + dt_filter * (dwide - dcomp[i]))
         else:

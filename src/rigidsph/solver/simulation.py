@@ -24,7 +24,7 @@ from ..io.errors import SimulationError
 from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
 from ..physics import bodies as bd
 from ..physics.shapes import to_body
-from .integrator import Stepper
+from .integrator import PAIR_VISITS_PER_STEP, Stepper
 from .system import PARTICLE_ARRAYS, ParticleSystem, build_system
 from .timestep import stable_dt
 
@@ -454,7 +454,7 @@ class Simulation:
             "fluid_particles": self.system.nf,
             "wall_time_s": self.wall_time,
             "particle_steps_per_second": self.particle_steps / wt,
-            "pair_interactions_per_second": st.pairs_total * 11 / wt,
+            "pair_interactions_per_second": st.pairs_total * PAIR_VISITS_PER_STEP / wt,
             "clearance_corrections": st.clearance_corrections,
             "singular_neighbourhoods_last_step": st.singular_count,
             "phase_seconds": dict(st.timer.t),

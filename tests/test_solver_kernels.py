@@ -1,0 +1,100 @@
+"""The fused solver passes give what their unfused definitions give.
+
+The step fuses work to save sweeps over the pair list (docs/performance.md): the correction
+tensors with the first velocity pass, and the particle-shifting geometry with the rates pass.
+These tests pin each fused kernel to the separate computation it replaces — bitwise where
+the arithmetic is the same, to round-off where it is re-associated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rigidsph.numerics.consistent import correction_kernel
+from rigidsph.numerics.dims import dim_tag
+from rigidsph.numerics.neighbours import find_neighbours
+from rigidsph.numerics.tensors import symmetric_tables
+from rigidsph.solver import kernels as K
+
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
+
+
+def cloud(dim, seed):
+    """A jittered lattice whose last rows play solid particles (i ≥ nf), with random V."""
+    rng = np.random.default_rng([53, dim, seed])
+    n1 = 14 if dim == 2 else 7
+    delta = 1.0 / n1
+    g = (np.arange(n1) + 0.5) * delta
+    x = np.stack(np.meshgrid(*([g] * dim), indexing="ij"), -1).reshape(-1, dim)
+    x = np.ascontiguousarray(x + rng.uniform(-0.2, 0.2, x.shape) * delta)
+    n = len(x)
+    nf = n - n1 ** (dim - 1)
+    vol = np.full(n, delta**dim) * rng.uniform(0.9, 1.1, n)
+    v = rng.normal(size=(n, dim))
+    return x, vol, v, nf, 2.6 * delta
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_correction_fused_with_the_first_velocity_pass_is_bitwise_the_two_passes(dim):
+    x, vol, v, nf, h = cloud(dim, 0)
+    n = len(x)
+    nl = find_neighbours(x, h)
+    pairs = (nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol)
+    tables = symmetric_tables(dim)
+    B, Bh, flag = np.empty((n, dim, dim)), np.empty((n, dim, dim)), np.zeros(n, np.int8)
+    gv, lv = np.zeros((n, dim, dim)), np.zeros((n, dim))
+    correction_kernel(0, n, *pairs, *tables, True, B, Bh, flag)
+    K.velocity_pass_kernel(dim_tag(dim), 0, n, nf, *pairs, B, Bh, v, gv, lv)
+    B2, Bh2, flag2 = np.empty_like(B), np.empty_like(Bh), np.zeros(n, np.int8)
+    gv2, lv2 = np.zeros_like(gv), np.zeros_like(lv)
+    K.correction_velocity_kernel(
+        dim_tag(dim), 0, n, nf, *pairs, *tables, B2, Bh2, flag2, v, gv2, lv2
+    )
+    assert np.array_equal(B, B2) and np.array_equal(Bh, Bh2) and np.array_equal(flag, flag2)
+    assert np.array_equal(gv, gv2)
+    assert np.array_equal(lv[:nf], lv2[:nf])  # the Laplacian is for fluid particles only
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("modified", [True, False])
+def test_rates_pass_sums_the_shifting_geometry_of_xu_et_al(dim, modified):
+    """shift_geom_i = r̄_i² Σ_j r_ij / |r_ij|³ with r̄_i the mean neighbour distance (METHOD §8),
+    for fluid particles; the rates themselves do not depend on whether it is summed."""
+    x, vol, v, nf, h = cloud(dim, 1)
+    n = len(x)
+    rng = np.random.default_rng(7)
+    nl = find_neighbours(x, h)
+    pairs = (nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol)
+    B = np.tile(np.eye(dim), (n, 1, 1)) + 0.1 * rng.normal(size=(n, dim, dim))
+    rho = 1000.0 * (1.0 + 0.01 * rng.normal(size=n))
+    gradv = rng.normal(size=(n, dim, dim))
+    gradp = rng.normal(size=(n, 1, dim))
+    lapv = rng.normal(size=(n, dim))
+    dcomp = rng.normal(size=n)
+    extra = np.zeros(dim)
+
+    def rates(want_shift):
+        dv, dr, sg = np.zeros((n, dim)), np.zeros(n), np.full((n, dim), np.nan)
+        K.rates_kernel(
+            dim_tag(dim), 0, n, nf, *pairs, B, rho, 1.0 / rho, gradv, gradp, lapv, dcomp, 1e-3, extra,
+            1e-4, modified, True, want_shift, dv, dr, sg,
+        )  # fmt: skip
+        return dv, dr, sg
+
+    dv0, dr0, _ = rates(False)
+    dv1, dr1, sg = rates(True)
+    assert np.array_equal(dv0, dv1) and np.array_equal(dr0, dr1)
+    i = np.repeat(np.arange(n), np.diff(nl.start))
+    r = np.sqrt((nl.dx**2).sum(axis=1))
+    cnt = np.bincount(i, minlength=n)
+    rbar = np.bincount(i, weights=r, minlength=n) / np.maximum(cnt, 1)
+    ref = (
+        np.stack(
+            [np.bincount(i, weights=nl.dx[:, a] / r**3, minlength=n) for a in range(dim)], axis=1
+        )
+        * (rbar**2)[:, None]
+    )
+    scale = np.abs(ref[:nf]).max()
+    np.testing.assert_allclose(sg[:nf], ref[:nf], rtol=0, atol=1e-12 * scale)
+    assert np.all(np.isnan(sg[nf:]))  # solid (ghost) rows are not shifted
