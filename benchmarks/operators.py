@@ -91,19 +91,15 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
 
     def corr():
         nl = state["nl"]
-        correction_kernel(
-            0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, *tables, True, B, Bhat, flag
-        )
+        correction_kernel(0, n, *nl.pairs, vol, *tables, True, B, Bhat, flag)
 
     def grad():
         nl = state["nl"]
-        gradient_kernel(dim_tag(dim), 0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, B, f, g)
+        gradient_kernel(dim_tag(dim), 0, n, *nl.pairs, vol, B, f, g)
 
     def lapl():
         nl = state["nl"]
-        laplacian_kernel(
-            dim_tag(dim), 0, n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, vol, Bhat, f, g, lap
-        )
+        laplacian_kernel(dim_tag(dim), 0, n, *nl.pairs, vol, Bhat, f, g, lap)
 
     row = {
         "n": n,

@@ -49,7 +49,7 @@ def test_correction_fused_with_the_first_velocity_pass_is_bitwise_the_two_passes
     B2, Bh2, flag2 = np.empty_like(B), np.empty_like(Bh), np.zeros(n, np.int8)
     gv2, lv2 = np.zeros_like(gv), np.zeros_like(lv)
     K.correction_velocity_kernel(
-        dim_tag(dim), 0, n, nf, *pairs, *tables, B2, Bh2, flag2, v, gv2, lv2
+        dim_tag(dim), 0, n, nf, *pairs, tables, B2, Bh2, flag2, v, gv2, lv2
     )
     assert np.array_equal(B, B2) and np.array_equal(Bh, Bh2) and np.array_equal(flag, flag2)
     assert np.array_equal(gv, gv2)

@@ -175,6 +175,7 @@ def report_a(lines: list[str]) -> None:
         return
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(REF_T, REF_V, "ko", label="Glowinski et al. (FEM), re-plotted in the paper")
+    conv: list[tuple[float, float, float, float]] = []  # finished single-layer runs
     lines += [
         "### Case A — one disk settling in a closed channel",
         "",
@@ -201,6 +202,8 @@ def report_a(lines: list[str]) -> None:
         t95 = float(t[reach[0]]) if reach.size else float("nan")
         tm = REF_T <= min(0.65, t[-1])
         rms = float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
+        if method == "single_layer" and np.isfinite(vterm):
+            conv.append((dx, 100 * (v235 / -0.0535 - 1), 100 * (vterm / V_TERMINAL - 1), rms))
         lines.append(
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
             f"{info['particles']} | {v235:.5f} | {100 * (v235 / -0.0535 - 1):+.2f} % | "
@@ -227,6 +230,23 @@ def report_a(lines: list[str]) -> None:
     fig.tight_layout()
     fig.savefig(DOCS / "paper_A_velocity.png", dpi=130)
     plt.close(fig)
+    if len(conv) >= 2:
+        conv.sort(key=lambda c: -c[0])  # coarse to fine
+        errs = [abs(c[2]) for c in conv]
+        mono = all(b < a for a, b in zip(errs[:-1], errs[1:], strict=True))
+        lines += [
+            "",
+            "Convergence (single layer, finished runs, coarse to fine): terminal-velocity "
+            "error "
+            + " → ".join(f"{c[2]:+.2f} % (D/δ = {0.0025 / c[0]:.0f})" for c in conv)
+            + "; v(0.235 s) error "
+            + " → ".join(f"{c[1]:+.2f} %" for c in conv)
+            + "; RMS error against the curve "
+            + " → ".join(f"{c[3]:.1e}" for c in conv)
+            + " m/s. The terminal-velocity error "
+            + ("decreases monotonically" if mono else "does **not** decrease monotonically")
+            + " as δ shrinks.",
+        ]
     lines += [
         "",
         "The issue's check `rigidsph run cases/single_disk.toml --set resolution.dx=2.5e-4 "

@@ -89,11 +89,7 @@ class _Prepared:
         correction_kernel(
             0,
             n,
-            nl.start,
-            nl.nbr,
-            nl.dx,
-            nl.fw,
-            nl.ir2,
+            *nl.pairs,
             self.vol,
             *t,
             want_bhat,
@@ -130,11 +126,7 @@ class _Prepared:
             dim_tag(self.d),
             0,
             self.n,
-            nl.start,
-            nl.nbr,
-            nl.dx,
-            nl.fw,
-            nl.ir2,
+            *nl.pairs,
             self.vol,
             self.B,
             fs,
@@ -175,8 +167,6 @@ def laplacian(x, volume, f, h, box=None):
     g = p.grad(fs)
     nl = p.nl
     out = np.empty((p.n, fs.shape[1]))
-    laplacian_kernel(
-        dim_tag(p.d), 0, p.n, nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, p.vol, p.Bhat, fs, g, out
-    )
+    laplacian_kernel(dim_tag(p.d), 0, p.n, *nl.pairs, p.vol, p.Bhat, fs, g, out)
     out = p.unsort(out)
     return out[:, 0] if scalar else out

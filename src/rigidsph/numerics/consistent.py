@@ -233,8 +233,11 @@ def _system_2d(q3, t3, a4, binv, g, rhs):
 
 
 @njit(cache=True, inline="always")
-def correction_scratch(d, n2, n3, n4):
+def correction_scratch(d, tables):
     """Per-work-item scratch arrays of `correction_row` (allocated once per block)."""
+    n2 = tables[0].shape[0]
+    n3 = tables[3].shape[0]
+    n4 = tables[5].shape[0]
     return (
         np.empty((d, d)),
         np.empty((d, d)),
@@ -249,28 +252,10 @@ def correction_scratch(d, n2, n3, n4):
 
 
 @njit(cache=True, inline="always")
-def correction_row(
-    i,
-    start,
-    nbr,
-    dx,
-    fw,
-    ir2,
-    vol,
-    idx2,
-    map2,
-    mult2,
-    idx3,
-    map3,
-    idx4,
-    map4,
-    want_bhat,
-    scratch,
-    B,
-    Bhat,
-    flag,
-):
-    """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (METHOD §3)."""
+def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):
+    """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (METHOD §3);
+    ``tables`` = tensors.symmetric_tables(d) as one tuple."""
+    idx2, map2, mult2, idx3, map3, idx4, map4 = tables
     d = dx.shape[1]
     n2 = idx2.shape[0]
     m, binv, e, q3, t3, a4, v, g, rhs = scratch
@@ -356,32 +341,13 @@ def correction_kernel(
 ):
     """B_i and (if want_bhat) B̂_i for i in [lo, hi) (`correction_row`, METHOD §3)."""
     d = dx.shape[1]
+    tables = (idx2, map2, mult2, idx3, map3, idx4, map4)
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
-        scratch = correction_scratch(d, idx2.shape[0], idx3.shape[0], idx4.shape[0])
-        i0 = lo + blk * BLOCK
-        i1 = min(hi, i0 + BLOCK)
-        for i in range(i0, i1):
+        scratch = correction_scratch(d, tables)
+        for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
             correction_row(
-                i,
-                start,
-                nbr,
-                dx,
-                fw,
-                ir2,
-                vol,
-                idx2,
-                map2,
-                mult2,
-                idx3,
-                map3,
-                idx4,
-                map4,
-                want_bhat,
-                scratch,
-                B,
-                Bhat,
-                flag,
+                i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag
             )
 
 

@@ -40,6 +40,11 @@ class NeighbourList:
         return int(self.start[-1])
 
     @property
+    def pairs(self) -> tuple:
+        """``(start, nbr, dx, fw, ir2)``: the pair arguments every kernel takes, in order."""
+        return self.start, self.nbr, self.dx, self.fw, self.ir2
+
+    @property
     def r(self) -> np.ndarray:
         """|r_ij| per pair (computed from ``dx``)."""
         return np.sqrt((self.dx * self.dx).sum(axis=1))

@@ -147,7 +147,7 @@ class Stepper:
         pr = s.params
         nl = self.nl
         nf, n = s.nf, s.n
-        args = (nl.start, nl.nbr, nl.dx, nl.fw, nl.ir2, s.vol)
+        args = (*nl.pairs, s.vol)
         tm = self.timer
         t0 = time.perf_counter()
         if not velocity_done:
@@ -389,24 +389,9 @@ class Stepper:
         self._solid_kinematics(False)
         t0 = time.perf_counter()
         K.correction_velocity_kernel(
-            self.dimt,
-            0,
-            n,
-            nf,
-            nl.start,
-            nl.nbr,
-            nl.dx,
-            nl.fw,
-            nl.ir2,
-            s.vol,
-            *self.tables,
-            self.B,
-            self.Bhat,
-            self.flag,
-            s.v,
-            self.gradv,
-            self.lapv,
-        )
+            self.dimt, 0, n, nf, *nl.pairs, s.vol, self.tables, self.B, self.Bhat, self.flag,
+            s.v, self.gradv, self.lapv,
+        )  # fmt: skip
         t0 = tm.add("correction_velocity", t0)
         self._rates(0, dt, t, velocity_done=True)
         A1, al1 = self._body_accel()

@@ -269,60 +269,17 @@ def velocity_pass_kernel(
 
 @njit(cache=True, parallel=True)
 def correction_velocity_kernel(
-    dimt,
-    lo,
-    hi,
-    nf,
-    start,
-    nbr,
-    dx,
-    fw,
-    ir2,
-    vol,
-    idx2,
-    map2,
-    mult2,
-    idx3,
-    map3,
-    idx4,
-    map4,
-    B,
-    Bhat,
-    flag,
-    v,
-    gradv_out,
-    lapv_out,
+    dimt, lo, hi, nf, start, nbr, dx, fw, ir2, vol, tables, B, Bhat, flag, v, gradv_out, lapv_out
 ):
-    """B_i, B̂_i (`consistent.correction_row`) and then the first stage's `velocity_row` of
-    each particle in one sweep, so that the velocity pass finds the pairs still in cache."""
+    """B_i, B̂_i (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)) and
+    then the first stage's `velocity_row` of each particle in one sweep, so that the velocity
+    pass finds the pairs still in cache."""
     d = dx.shape[1]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
-        scratch = correction_scratch(d, idx2.shape[0], idx3.shape[0], idx4.shape[0])
-        i0 = lo + blk * BLOCK
-        i1 = min(hi, i0 + BLOCK)
-        for i in range(i0, i1):
-            correction_row(
-                i,
-                start,
-                nbr,
-                dx,
-                fw,
-                ir2,
-                vol,
-                idx2,
-                map2,
-                mult2,
-                idx3,
-                map3,
-                idx4,
-                map4,
-                True,
-                scratch,
-                B,
-                Bhat,
-                flag,
-            )
+        scratch = correction_scratch(d, tables)
+        for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
+            correction_row(i, start, nbr, dx, fw, ir2, vol, tables, True, scratch, B, Bhat, flag)
             velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out)
 
 
