@@ -15,10 +15,13 @@ of ``--repeat`` runs:
 * ``corr`` — correction_kernel: B and B̂ (1 pass)
 * ``grad`` — gradient_kernel of a field with k components (k passes)
 * ``lap``  — laplacian_kernel of the same field (k passes)
+* ``fused`` — derivatives_kernel: B, B̂, gradient and Laplacian in one sweep over the pairs
+  (what ``rigidsph.operators.derivatives`` runs; reported beside the sum of the separate ones)
 
 Rates: pair interactions per second = pairs × passes / time; particle-passes per second =
 N × passes / time. The "total" row uses the sums (time of one neighbour search + one B/B̂ +
-one gradient + one Laplacian, i.e. roughly the operator cost of one solver stage).
+one gradient + one Laplacian, i.e. roughly the operator cost of one solver stage); the
+"fused" total is one neighbour search + the fused sweep.
 Timings on a shared machine are noisy: the best of the repeats is reported.
 """
 
@@ -36,7 +39,7 @@ PHASES = ("nbr", "corr", "grad", "lap")
 
 
 def _passes(phase: str, k: int) -> int:
-    return {"nbr": 2, "corr": 1, "grad": k, "lap": k}[phase]
+    return {"nbr": 2, "corr": 1, "grad": k, "lap": k, "fused": 1}[phase]
 
 
 def jittered_lattice(n_target: int, dim: int, jitter: float, seed: int = 0):
@@ -64,7 +67,12 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
     import numba
     import numpy as np
 
-    from rigidsph.numerics.consistent import correction_kernel, gradient_kernel, laplacian_kernel
+    from rigidsph.numerics.consistent import (
+        correction_kernel,
+        derivatives_kernel,
+        gradient_kernel,
+        laplacian_kernel,
+    )
     from rigidsph.numerics.dims import dim_tag
     from rigidsph.numerics.kernel import DEFAULT_H_FACTOR
     from rigidsph.numerics.neighbours import NeighbourSearch, cell_sort_order
@@ -101,6 +109,12 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
         nl = state["nl"]
         laplacian_kernel(dim_tag(dim), 0, n, *nl.pairs, vol, Bhat, f, g, lap)
 
+    g2, lap2 = np.empty_like(g), np.empty_like(lap)
+
+    def fused():
+        nl = state["nl"]
+        derivatives_kernel(dim_tag(dim), 0, n, *nl.pairs, vol, tables, B, Bhat, flag, f, g2, lap2)
+
     row = {
         "n": n,
         "dim": dim,
@@ -110,7 +124,7 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
         "jitter": jitter,
     }
     warm = {}
-    for name, fn in zip(PHASES, (nbr, corr, grad, lapl), strict=True):
+    for name, fn in zip(PHASES + ("fused",), (nbr, corr, grad, lapl, fused), strict=True):
         t0 = time.perf_counter()
         fn()  # warm-up: compile or load from the cache, touch the memory
         warm[name] = time.perf_counter() - t0
@@ -128,6 +142,8 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
         tot_pair += npairs * p
         tot_part += n * p
     row["t_total"] = sum(row[f"t_{name}"] for name in PHASES)
+    row["t_total_fused"] = row["t_nbr"] + row["t_fused"]
+    row["fused_equals_separate"] = bool(np.array_equal(g, g2) and np.array_equal(lap, lap2))
     row["pair_rate_total"] = tot_pair / row["t_total"]
     row["particle_rate_total"] = tot_part / row["t_total"]
     # sanity: the benchmarked kernels are exact for a linear field at every particle
@@ -144,8 +160,8 @@ def run_worker(sizes, dim: int, repeat: int, k: int, jitter: float) -> list[dict
 def print_table(rows: list[dict]) -> None:
     head = (
         f"{'N':>9} {'d':>1} {'thr':>3} {'pairs/N':>7} | {'nbr':>8} {'B+B^':>8} {'grad':>8} "
-        f"{'lap':>8} {'total':>8} | {'Mpair/s':>8} {'Mpart/s':>8} | per phase Mpair/s "
-        "(nbr corr grad lap)"
+        f"{'lap':>8} {'total':>8} | {'fused':>8} {'nbr+fus':>8} | {'Mpair/s':>8} {'Mpart/s':>8} "
+        "| per phase Mpair/s (nbr corr grad lap)"
     )
     print(head)
     print("-" * len(head))
@@ -154,7 +170,8 @@ def print_table(rows: list[dict]) -> None:
         rates = " ".join(f"{r[f'pair_rate_{p}'] / 1e6:6.1f}" for p in PHASES)
         print(
             f"{r['n']:>9d} {r['dim']:>1d} {r['threads']:>3d} {r['pairs_per_particle']:>7.1f} | "
-            f"{times} {r['t_total'] * 1e3:7.1f}m | {r['pair_rate_total'] / 1e6:8.1f} "
+            f"{times} {r['t_total'] * 1e3:7.1f}m | {r['t_fused'] * 1e3:7.1f}m "
+            f"{r['t_total_fused'] * 1e3:7.1f}m | {r['pair_rate_total'] / 1e6:8.1f} "
             f"{r['particle_rate_total'] / 1e6:8.2f} | {rates}"
         )
     print(

@@ -29,6 +29,7 @@ from rigidsph.numerics.neighbours import find_neighbours
 from rigidsph.operators import (
     SingularNeighbourhoodError,
     correction_tensors,
+    derivatives,
     divergence,
     gradient,
     laplacian,
@@ -235,6 +236,28 @@ def test_divergence_exact_for_linear_vector_fields(cut):
     # the full velocity gradient too: ⟨∇v⟩[i, k, a] = ∂v_k/∂x_a = A[k, a]
     gv = gradient(x, vol, v, HF * delta)
     assert np.max(np.abs(gv - a)) / np.linalg.norm(a) <= GRAD_TOL
+
+
+@pytest.mark.parametrize("cut", CUTS, ids=CUT_IDS)
+def test_derivatives_in_one_sweep_are_bitwise_the_separate_calls(cut):
+    """operators.derivatives computes B, B̂, ∇f and ∇²f in one sweep over the pairs: the same
+    arithmetic as gradient() and laplacian(), so the same bits — and therefore exact for
+    quadratic fields on every cut cloud too (checked directly)."""
+    name, build, delta, dim = cut
+    rng = np.random.default_rng([61, CUT_IDS.index(name)])
+    x, _ = build(rng, 0.3)
+    vol = np.full(len(x), delta**dim)
+    h = HF * delta
+    quad, q = quadratic_field(rng, dim)
+    f = np.column_stack([quad(x), np.sin(x @ rng.normal(size=dim)), x[:, 0] ** 3])
+    g, lap = derivatives(x, vol, f, h)
+    assert np.array_equal(g, gradient(x, vol, f, h))
+    assert np.array_equal(lap, laplacian(x, vol, f, h))
+    gs, ls = derivatives(x, vol, f[:, 0], h)
+    assert gs.shape == (len(x), dim) and ls.shape == (len(x),)
+    assert np.array_equal(gs, g[:, 0, :]) and np.array_equal(ls, lap[:, 0])
+    err = np.max(np.abs(ls - 2.0 * np.trace(q))) / (2.0 * np.linalg.norm(q))
+    assert err <= LAP_TOL
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -663,6 +686,7 @@ def _all_operators(x, vol, h, dim):
         lambda: gradient(x, vol, f, h),
         lambda: divergence(x, vol, np.ones((len(x), dim)), h),
         lambda: laplacian(x, vol, f, h),
+        lambda: derivatives(x, vol, f, h),
         lambda: correction_tensors(x, vol, h),
     ]
 

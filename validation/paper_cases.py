@@ -176,6 +176,7 @@ def report_a(lines: list[str]) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(REF_T, REF_V, "ko", label="Glowinski et al. (FEM), re-plotted in the paper")
     conv: list[tuple[float, float, float, float]] = []  # finished single-layer runs
+    res: dict[tuple[float, str], float] = {}  # (δ, method) → terminal-velocity error (%)
     lines += [
         "### Case A — one disk settling in a closed channel",
         "",
@@ -202,6 +203,8 @@ def report_a(lines: list[str]) -> None:
         t95 = float(t[reach[0]]) if reach.size else float("nan")
         tm = REF_T <= min(0.65, t[-1])
         rms = float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
+        if np.isfinite(vterm) and method in ("single_layer", "static_ghost"):
+            res[(round(dx, 12), method)] = 100 * (vterm / V_TERMINAL - 1)
         if method == "single_layer" and np.isfinite(vterm):
             conv.append((dx, 100 * (v235 / -0.0535 - 1), 100 * (vterm / V_TERMINAL - 1), rms))
         lines.append(
@@ -247,20 +250,25 @@ def report_a(lines: list[str]) -> None:
             + ("decreases monotonically" if mono else "does **not** decrease monotonically")
             + " as δ shrinks.",
         ]
+    for (dxr, m), err in sorted(res.items()):
+        if m == "static_ghost" and (dxr, "single_layer") in res:
+            lines += [
+                "",
+                f"Boundary methods at D/δ = {0.0025 / dxr:.0f}: terminal-velocity error "
+                f"{res[(dxr, 'single_layer')]:+.2f} % with the single layer, {err:+.2f} % with "
+                "static ghosts"
+                + (
+                    " — the ghost method is worse, as the paper finds."
+                    if abs(err) > abs(res[(dxr, "single_layer")])
+                    else " — the ghost method is not worse here, unlike the paper's finding."
+                ),
+            ]
     lines += [
         "",
         "The issue's check `rigidsph run cases/single_disk.toml --set resolution.dx=2.5e-4 "
-        "--set time.end=0.3` (the same physics, run from the command line) gave "
+        "--set time.end=0.3` (the same physics, run from the command line; session 1) gave "
         "v(0.235 s) = −0.05483 m/s, +2.5 % against −0.0535 m/s (limit 5 %); CI runs the same "
-        "check (`tests/test_bodies.py::test_case_a_settling_velocity_quick`). Terminal "
-        "velocity at D/δ = 10: +3.4 % (single layer) and +17 % (static ghosts) against "
-        "0.0554 m/s — the ghost method is clearly worse, as the paper finds. At the paper's "
-        "resolution (δ = 1e-4 m, D/δ = 25; `python validation/paper_cases.py run A --dx 1e-4 "
-        "--threads 2`, stopped with Ctrl-C at t = 0.257 s after 25 min, resumable) the error "
-        "of v(0.235 s) falls from +2.49 % to +0.23 % and the RMS error against the curve "
-        "from 1.4e-3 to 1.0e-3 m/s: within the 2 % goal at the paper's resolution over the "
-        "part of the curve it covers; its terminal velocity and the late-time comparison "
-        "were not reached.",
+        "check (`tests/test_bodies.py::test_case_a_settling_velocity_quick`).",
         "",
         "![case A velocity](validation/paper_A_velocity.png)",
         "",
@@ -299,6 +307,19 @@ def report_b(lines: list[str]) -> None:
             )
             + ". The paper's peak settling speed of the pair is ≈ 0.048 m/s."
         )
+        if stopped:
+            # how the stop came about: sideways drift and spin of a disk released on the axis
+            t, vx, om = d["time"], np.abs(d["vx"]), np.abs(d["omega"])
+            nu = info["case"]["fluid"]["viscosity"] / info["case"]["fluid"]["density"]
+            late = t > 0.5 * t[-1]
+            grow = np.polyfit(t[late], np.log(np.maximum(om[late], 1e-30)), 1)[0]
+            lines.append(
+                f"Before it stopped, the disk released on the centreline drifted sideways and "
+                f"spun up: |v_x| = {vx[-1]:.1e} m/s and |ω| = {om[-1]:.2f} rad/s at "
+                f"t = {t[-1]:.3f} s, ω growing by e every {1 / grow * 1e3:.0f} ms over the "
+                f"second half of the run, at a Reynolds number 2R|v_y|/ν = "
+                f"{2e-3 * vy[-1] / nu:.0f} (the wake of a cylinder becomes unsteady near 47)."
+            )
         lines.append("")
     for out in sorted(RUNS.glob("B_*")):
         if not (out / "run.json").exists():

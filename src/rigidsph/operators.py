@@ -23,6 +23,7 @@ from .numerics.consistent import (
     FLAG_B,
     FLAG_BHAT,
     correction_kernel,
+    derivatives_kernel,
     gradient_kernel,
     laplacian_kernel,
 )
@@ -33,6 +34,7 @@ from .numerics.tensors import symmetric_tables
 __all__ = [
     "SingularNeighbourhoodError",
     "correction_tensors",
+    "derivatives",
     "divergence",
     "gradient",
     "laplacian",
@@ -58,7 +60,7 @@ class SingularNeighbourhoodError(ValueError):
 class _Prepared:
     """Cell-sorted copy of a point cloud with its pairs and correction tensors."""
 
-    def __init__(self, x, volume, h, box, want_bhat: bool):
+    def __init__(self, x, volume, h, box, want_bhat: bool, correct: bool = True):
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] not in (1, 2, 3):
             raise ValueError(f"x must have shape (N, d) with d in 1..3, got {x.shape}")
@@ -86,17 +88,14 @@ class _Prepared:
                 np.unique(self.order[i]),
                 "these particles coincide with a neighbour — remove the duplicates",
             )
-        correction_kernel(
-            0,
-            n,
-            *nl.pairs,
-            self.vol,
-            *t,
-            want_bhat,
-            self.B,
-            self.Bhat,
-            self.flag,
-        )
+        self.tables = t
+        if correct:
+            correction_kernel(
+                0, n, *nl.pairs, self.vol, *t, want_bhat, self.B, self.Bhat, self.flag
+            )
+            self.check_flags(want_bhat)
+
+    def check_flags(self, want_bhat: bool) -> None:
         self._check(FLAG_B, "the first-derivative correction B")
         if want_bhat:
             self._check(FLAG_BHAT, "the second-derivative correction B̂")
@@ -158,6 +157,22 @@ def divergence(x, volume, v, h, box=None):
     fs, _ = p.field(v)
     g = p.grad(fs)
     return p.unsort(np.trace(g, axis1=1, axis2=2).copy())
+
+
+def derivatives(x, volume, f, h, box=None):
+    """Gradient and Laplacian of f together: ``(gradient(...), laplacian(...))``, shaped as
+    those functions return them, computed with B and B̂ in one sweep over the neighbour pairs
+    (cheaper than the two calls)."""
+    p = _Prepared(x, volume, h, box, True, correct=False)
+    fs, scalar = p.field(f)
+    g = np.empty((p.n, fs.shape[1], p.d))
+    lap = np.empty((p.n, fs.shape[1]))
+    derivatives_kernel(
+        dim_tag(p.d), 0, p.n, *p.nl.pairs, p.vol, p.tables, p.B, p.Bhat, p.flag, fs, g, lap
+    )
+    p.check_flags(True)
+    g, lap = p.unsort(g), p.unsort(lap)
+    return (g[:, 0, :], lap[:, 0]) if scalar else (g, lap)
 
 
 def laplacian(x, volume, f, h, box=None):

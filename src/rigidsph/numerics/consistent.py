@@ -351,29 +351,34 @@ def correction_kernel(
             )
 
 
+@njit(cache=True, inline="always")
+def gradient_row(dimt, i, q, start, nbr, dx, fw, vol, B, f, out):
+    """⟨∇f⟩_i = B_i · Σ_j ω_j (f_j − f_i) F_ij r_ij for component q of f (N, k) → out[i, q]."""
+    d = len(dimt)  # compile-time dimension (see numerics.dims)
+    fi = f[i, q]
+    g0 = g1 = g2 = 0.0
+    for p in range(start[i], start[i + 1]):
+        c = vol[nbr[p]] * fw[p] * (f[nbr[p], q] - fi)
+        g0 += c * dx[p, 0]
+        if d > 1:
+            g1 += c * dx[p, 1]
+        if d > 2:
+            g2 += c * dx[p, 2]
+    for a in range(d):
+        s = B[i, a, 0] * g0
+        if d > 1:
+            s += B[i, a, 1] * g1
+        if d > 2:
+            s += B[i, a, 2] * g2
+        out[i, q, a] = s
+
+
 @njit(cache=True, parallel=True)
 def gradient_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, B, f, out):
-    """⟨∇f⟩_i = B_i · Σ_j ω_j (f_j − f_i) F_ij r_ij for fields f (N, k) → out (N, k, d)."""
-    k = f.shape[1]
+    """⟨∇f⟩_i (`gradient_row`) for fields f (N, k) → out (N, k, d), i in [lo, hi)."""
     for i in prange(lo, hi):
-        d = len(dimt)  # compile-time dimension (see numerics.dims)
-        for q in range(k):
-            fi = f[i, q]
-            g0 = g1 = g2 = 0.0
-            for p in range(start[i], start[i + 1]):
-                c = vol[nbr[p]] * fw[p] * (f[nbr[p], q] - fi)
-                g0 += c * dx[p, 0]
-                if d > 1:
-                    g1 += c * dx[p, 1]
-                if d > 2:
-                    g2 += c * dx[p, 2]
-            for a in range(d):
-                s = B[i, a, 0] * g0
-                if d > 1:
-                    s += B[i, a, 1] * g1
-                if d > 2:
-                    s += B[i, a, 2] * g2
-                out[i, q, a] = s
+        for q in range(f.shape[1]):
+            gradient_row(dimt, i, q, start, nbr, dx, fw, vol, B, f, out)
 
 
 @njit(cache=True, inline="always")
@@ -391,32 +396,55 @@ def bhat_sym(Bhat, i, d):
     return b00, b01, b02, b11, b12, b22
 
 
+@njit(cache=True, inline="always")
+def laplacian_row(dimt, i, q, start, nbr, dx, fw, ir2, vol, Bhat, f, gradf, out):
+    """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for component q,
+    evaluated as Σ_j 2 ω_j F_ij (r·B̂_i·r)/r² [(f_i − f_j) − r_ij·⟨∇f⟩_i]."""
+    d = len(dimt)  # compile-time dimension (see numerics.dims)
+    b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
+    fi = f[i, q]
+    g0 = gradf[i, q, 0]
+    g1 = gradf[i, q, 1] if d > 1 else 0.0
+    g2 = gradf[i, q, 2] if d > 2 else 0.0
+    acc = 0.0
+    for p in range(start[i], start[i + 1]):
+        j = nbr[p]
+        x0 = dx[p, 0]
+        eg = x0 * g0
+        ebe = b00 * x0 * x0
+        if d > 1:
+            x1 = dx[p, 1]
+            eg += x1 * g1
+            ebe += x1 * (b01 * x0 + b11 * x1)
+        if d > 2:
+            x2 = dx[p, 2]
+            eg += x2 * g2
+            ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
+        acc += vol[j] * fw[p] * ir2[p] * ebe * ((fi - f[j, q]) - eg)
+    out[i, q] = 2.0 * acc
+
+
 @njit(cache=True, parallel=True)
 def laplacian_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, Bhat, f, gradf, out):
-    """⟨∇²f⟩_i = Σ_j 2 ω_j W'_ij (e·B̂_i·e) [(f_i − f_j)/r_ij − e_ij·⟨∇f⟩_i] for f (N, k),
-    evaluated as Σ_j 2 ω_j F_ij (r·B̂_i·r)/r² [(f_i − f_j) − r_ij·⟨∇f⟩_i]."""
-    k = f.shape[1]
+    """⟨∇²f⟩_i (`laplacian_row`) for fields f (N, k) with their gradients → out (N, k)."""
     for i in prange(lo, hi):
-        d = len(dimt)  # compile-time dimension (see numerics.dims)
-        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
-        for q in range(k):
-            fi = f[i, q]
-            g0 = gradf[i, q, 0]
-            g1 = gradf[i, q, 1] if d > 1 else 0.0
-            g2 = gradf[i, q, 2] if d > 2 else 0.0
-            acc = 0.0
-            for p in range(start[i], start[i + 1]):
-                j = nbr[p]
-                x0 = dx[p, 0]
-                eg = x0 * g0
-                ebe = b00 * x0 * x0
-                if d > 1:
-                    x1 = dx[p, 1]
-                    eg += x1 * g1
-                    ebe += x1 * (b01 * x0 + b11 * x1)
-                if d > 2:
-                    x2 = dx[p, 2]
-                    eg += x2 * g2
-                    ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-                acc += vol[j] * fw[p] * ir2[p] * ebe * ((fi - f[j, q]) - eg)
-            out[i, q] = 2.0 * acc
+        for q in range(f.shape[1]):
+            laplacian_row(dimt, i, q, start, nbr, dx, fw, ir2, vol, Bhat, f, gradf, out)
+
+
+@njit(cache=True, parallel=True)
+def derivatives_kernel(
+    dimt, lo, hi, start, nbr, dx, fw, ir2, vol, tables, B, Bhat, flag, f, grad_out, lap_out
+):
+    """B_i, B̂_i, ⟨∇f⟩_i and ⟨∇²f⟩_i of every particle in [lo, hi) in one sweep over the
+    pairs (each needs only row i of the ones before it), for fields f (N, k);
+    ``tables`` = tensors.symmetric_tables(d) as one tuple."""
+    d = dx.shape[1]
+    nblk = (hi - lo + BLOCK - 1) // BLOCK
+    for blk in prange(nblk):
+        scratch = correction_scratch(d, tables)
+        for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
+            correction_row(i, start, nbr, dx, fw, ir2, vol, tables, True, scratch, B, Bhat, flag)
+            for q in range(f.shape[1]):
+                gradient_row(dimt, i, q, start, nbr, dx, fw, vol, B, f, grad_out)
+                laplacian_row(dimt, i, q, start, nbr, dx, fw, ir2, vol, Bhat, f, grad_out, lap_out)
