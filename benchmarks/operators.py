@@ -17,6 +17,8 @@ of ``--repeat`` runs:
 * ``lap``  — laplacian_kernel of the same field (k passes)
 * ``fused`` — derivatives_kernel: B, B̂, gradient and Laplacian in one sweep over the pairs
   (what ``rigidsph.operators.derivatives`` runs; reported beside the sum of the separate ones)
+* ``api``  — the public call ``rigidsph.operators.derivatives(x, vol, f, h)`` end to end
+  (input checks, cell sort and copies, neighbour search, fused sweep, results unsorted)
 
 Rates: pair interactions per second = pairs × passes / time; particle-passes per second =
 N × passes / time. The "total" row uses the sums (time of one neighbour search + one B/B̂ +
@@ -124,7 +126,14 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
         "jitter": jitter,
     }
     warm = {}
-    for name, fn in zip(PHASES + ("fused",), (nbr, corr, grad, lapl, fused), strict=True):
+    from rigidsph import operators
+
+    def api():
+        operators.derivatives(x, vol, f, h)
+
+    for name, fn in zip(
+        PHASES + ("fused", "api"), (nbr, corr, grad, lapl, fused, api), strict=True
+    ):
         t0 = time.perf_counter()
         fn()  # warm-up: compile or load from the cache, touch the memory
         warm[name] = time.perf_counter() - t0
@@ -160,7 +169,8 @@ def run_worker(sizes, dim: int, repeat: int, k: int, jitter: float) -> list[dict
 def print_table(rows: list[dict]) -> None:
     head = (
         f"{'N':>9} {'d':>1} {'thr':>3} {'pairs/N':>7} | {'nbr':>8} {'B+B^':>8} {'grad':>8} "
-        f"{'lap':>8} {'total':>8} | {'fused':>8} {'nbr+fus':>8} | {'Mpair/s':>8} {'Mpart/s':>8} "
+        f"{'lap':>8} {'total':>8} | {'fused':>8} {'nbr+fus':>8} {'api':>8} | {'Mpair/s':>8} "
+        f"{'Mpart/s':>8} "
         "| per phase Mpair/s (nbr corr grad lap)"
     )
     print(head)
@@ -171,7 +181,8 @@ def print_table(rows: list[dict]) -> None:
         print(
             f"{r['n']:>9d} {r['dim']:>1d} {r['threads']:>3d} {r['pairs_per_particle']:>7.1f} | "
             f"{times} {r['t_total'] * 1e3:7.1f}m | {r['t_fused'] * 1e3:7.1f}m "
-            f"{r['t_total_fused'] * 1e3:7.1f}m | {r['pair_rate_total'] / 1e6:8.1f} "
+            f"{r['t_total_fused'] * 1e3:7.1f}m {r['t_api'] * 1e3:7.1f}m | "
+            f"{r['pair_rate_total'] / 1e6:8.1f} "
             f"{r['particle_rate_total'] / 1e6:8.2f} | {rates}"
         )
     print(

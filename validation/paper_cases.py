@@ -462,18 +462,21 @@ def main(argv=None) -> int:
         "`python validation/paper_cases.py run B --end 1.0 --threads 1` → `runs/paper/B1_5000`,"
         " `runs/paper/B_5000`.",
         "",
-        "* `python validation/paper_cases.py run A --dx 1e-4 --threads 2` → "
-        "`runs/paper/A_10000`, stopped with Ctrl-C at t = 0.257 s (25 min; 8.6e5 "
-        "particle-steps/s); `rigidsph resume runs/paper/A_10000` continues it (≈ 1.5 h more).",
+        "Session 2 (after the optimisations of docs/performance.md, which change results "
+        "only at round-off level, `validation/roundoff_check.py`):",
         "",
-        "**Not run in this session (compute):** case A at δ = 1/6000 and 1/15000 m, the rest "
-        "of 1/10000, and the ghost method at 1/10000 m — 1.8e9, 1.4e10 and 4.1e9 "
-        "particle-steps, hours each at the throughput measured here (docs/performance.md); "
-        "the commands are `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 "
-        "6.666666666666667e-5 --ghost 1e-4`. So the convergence of case A with δ and the "
-        "paper-resolution comparison of the two boundary methods are still open; everything "
-        "below is at D/δ = 10 (cases A, C) and 10 (case B, δ = 2e-4 m instead of the paper's "
-        "8e-5 m).",
+        "* `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 --threads 1` → "
+        "`runs/paper/A_6000` (one thread, while the other core ran development work).",
+        "* `python validation/paper_cases.py run A --dx 1e-4 --threads 2` → "
+        "`runs/paper/A_10000`, from scratch on both cores (session 1's partial run of it was "
+        "set aside); a test suite at `nice 19` and short replays shared the cores for about "
+        "15 of its minutes.",
+        "",
+        "**Not run (compute):** case A at δ = 1/15000 m (≈ 270 000 particles, 1.4e10 "
+        "particle-steps: ≈ 4 h at today's 8.9e5 particle-steps/s) and the ghost method at "
+        "1/10000 m (4.5e9 particle-steps, ≈ 85 min); the commands are `python "
+        "validation/paper_cases.py run A --dx 6.666666666666667e-5 --ghost 1e-4 --threads 2`. "
+        "Case B is still at D/δ = 10 (δ = 2e-4 m instead of the paper's 8e-5 m).",
         "",
     ]
     report_a(lines)

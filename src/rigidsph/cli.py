@@ -37,9 +37,9 @@ EXIT_RUNTIME = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 BYTES_PER_PARTICLE = 2048
-PARTICLE_STEPS_PER_THREAD = (
-    4.0e5  # measured: 4.65e5 per CPU-second at 121k particles (docs/performance.md)
-)
+# measured at 121k particles: 6.1e5 particle-steps/s on one thread, 8.9e5 on two (4.45e5 per
+# thread; docs/performance.md): the per-thread figure of the 2-thread run, rounded down
+PARTICLE_STEPS_PER_THREAD = 4.4e5
 
 
 class UsageError(Exception):
