@@ -193,9 +193,14 @@ def report_a(lines: list[str]) -> None:
         d = hist["disk"]
         t, vy = d["time"], d["vy"]
         dx = info["case"]["resolution"]["dx"]
-        method = info["case"]["numerics"]["boundary"]
+        bnd = info["case"]["numerics"]["boundary"]
+        method = bnd
         if info["time"] < info["case"]["time"]["end"] - 1e-9:
-            method += f" (stopped at t = {info['time']:.3f} s; `rigidsph resume {out.relative_to(ROOT)}` continues it)"
+            gap = (d["y"][-1] - 0.00125) / dx  # disk to the bottom wall, in δ
+            method += (
+                f" (stopped unstable at t = {info['time']:.3f} s, the disk {gap:.1f} δ above "
+                "the bottom wall)"
+            )
         v235 = float(np.interp(0.235, t, vy))
         mask = (t > 0.3) & (t < 0.6)
         vterm = float(-np.mean(vy[mask])) if mask.any() else float("nan")
@@ -203,9 +208,9 @@ def report_a(lines: list[str]) -> None:
         t95 = float(t[reach[0]]) if reach.size else float("nan")
         tm = REF_T <= min(0.65, t[-1])
         rms = float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
-        if np.isfinite(vterm) and method in ("single_layer", "static_ghost"):
+        if np.isfinite(vterm) and bnd in ("single_layer", "static_ghost"):
             res[(round(dx, 12), method)] = 100 * (vterm / V_TERMINAL - 1)
-        if method == "single_layer" and np.isfinite(vterm):
+        if bnd == "single_layer" and np.isfinite(vterm):
             conv.append((dx, 100 * (v235 / -0.0535 - 1), 100 * (vterm / V_TERMINAL - 1), rms))
         lines.append(
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
@@ -217,7 +222,7 @@ def report_a(lines: list[str]) -> None:
         ax.plot(
             t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({info['case']['numerics']['boundary']})"
         )
-        if method == "single_layer" and t[-1] >= 0.63:
+        if bnd == "single_layer" and t[-1] >= 0.63:
             _pressure_plot(
                 out,
                 0.64,
@@ -239,8 +244,8 @@ def report_a(lines: list[str]) -> None:
         mono = all(b < a for a, b in zip(errs[:-1], errs[1:], strict=True))
         lines += [
             "",
-            "Convergence (single layer, finished runs, coarse to fine): terminal-velocity "
-            "error "
+            "Convergence (single-layer runs that cover the terminal-velocity window "
+            "0.3–0.6 s, coarse to fine): terminal-velocity error "
             + " → ".join(f"{c[2]:+.2f} % (D/δ = {0.0025 / c[0]:.0f})" for c in conv)
             + "; v(0.235 s) error "
             + " → ".join(f"{c[1]:+.2f} %" for c in conv)
