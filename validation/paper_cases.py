@@ -312,6 +312,12 @@ def report_b(lines: list[str]) -> None:
             )
             + ". The paper's peak settling speed of the pair is ≈ 0.048 m/s."
         )
+        if not stopped:
+            lines.append(
+                f"It stayed near the axis: |v_x| = {abs(d['vx'][-1]):.1e} m/s, |ω| = "
+                f"{abs(d['omega'][-1]):.2f} rad/s and |x − 0.01| = "
+                f"{abs(d['x'][-1] - 0.01):.1e} m at t = {d['time'][-1]:.3f} s."
+            )
         if stopped:
             # how the stop came about: sideways drift and spin of a disk released on the axis
             t, vx, om = d["time"], np.abs(d["vx"]), np.abs(d["omega"])
@@ -472,6 +478,9 @@ def main(argv=None) -> int:
         "",
         "* `python validation/paper_cases.py run A --dx 1.6666666666666666e-4 --threads 1` → "
         "`runs/paper/A_6000` (one thread, while the other core ran development work).",
+        "* `python validation/paper_cases.py run B1 --dx 1.25e-4 --end 0.25 --threads 1` → "
+        "`runs/paper/B1_8000` (the single case-B disk at D/δ = 16: is the instability at "
+        "D/δ = 10 a matter of resolution?).",
         "* `python validation/paper_cases.py run A --dx 1e-4 --threads 2` → "
         "`runs/paper/A_10000`, from scratch on both cores (session 1's partial run of it was "
         "set aside); a test suite at `nice 19` and short replays shared the cores for about "
