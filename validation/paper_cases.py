@@ -344,8 +344,9 @@ def report_b(lines: list[str]) -> None:
         vmax = float(max(-lo["vy"].min(), -up["vy"].min()))
         end = info["case"]["time"]["end"]
         stop_note = (
-            f" **The run stopped unstable at t = {info['time']:.3f} s** (of {end} s): "
-            "the quantities below cover t ≤ that time."
+            f" **The run ended at t = {info['time']:.3f} s** (of {end} s; unstable or "
+            "interrupted, as the run list above says): the quantities below cover t ≤ that "
+            "time."
             if info["time"] < end - 1e-9
             else ""
         )
@@ -374,12 +375,14 @@ def report_b(lines: list[str]) -> None:
         for ax in axs[1]:
             ax.set_xlabel("t (s)")
         fig.tight_layout()
-        fig.savefig(DOCS / "paper_B_motion.png", dpi=130)
+        bdx = info["case"]["resolution"]["dx"]
+        tag = f"{1 / bdx:.0f}"
+        fig.savefig(DOCS / f"paper_B_motion_{tag}.png", dpi=130)
         plt.close(fig)
-        lines += ["![case B](validation/paper_B_motion.png)", ""]
+        lines += [f"![case B](validation/paper_B_motion_{tag}.png)", ""]
         for tt in (0.75, 0.95):
-            png = DOCS / f"paper_B_pressure_{int(tt * 100)}.png"
-            if _pressure_plot(out, tt, png, "case B", info["case"]["resolution"]["dx"]) is not None:
+            png = DOCS / f"paper_B_pressure_{int(tt * 100)}_{tag}.png"
+            if _pressure_plot(out, tt, png, f"case B, δ = 1/{tag} m", bdx) is not None:
                 lines.append(f"![case B pressure {tt}](validation/{png.name})")
         lines.append("")
 
@@ -481,6 +484,11 @@ def main(argv=None) -> int:
         "* `python validation/paper_cases.py run B1 --dx 1.25e-4 --end 0.25 --threads 1` → "
         "`runs/paper/B1_8000` (the single case-B disk at D/δ = 16: is the instability at "
         "D/δ = 10 a matter of resolution?).",
+        "* `python validation/paper_cases.py run B --dx 1.25e-4 --end 0.95 --threads 2` → "
+        "`runs/paper/B_8000` (case B at D/δ = 16), started 35 minutes before the end of the "
+        "session and interrupted with Ctrl-C (checkpoint written; `rigidsph resume "
+        "runs/paper/B_8000` continues it) if it had not reached 0.95 s; the session-1 run "
+        "`runs/paper/B_5000` (D/δ = 10) stopped unstable at t = 0.40 s.",
         "* `python validation/paper_cases.py run A --dx 1e-4 --threads 2` → "
         "`runs/paper/A_10000`, from scratch on both cores (session 1's partial run of it was "
         "set aside); a test suite at `nice 19` and short replays shared the cores for about "
