@@ -57,6 +57,14 @@ def dwdr_over_r(r, h, sig):
     return -20.0 * sig * a * a * a / (h * h)
 
 
+@njit(cache=True, inline="always")
+def pair_fw(r2, inv_h, c20):
+    """W'(r)/r of a pair within the support (r² < h²) from r², 1/h and c20 = −20 σ/h²: the
+    form the neighbour search stores, so that a kernel recomputing it gets the same bits."""
+    a = 1.0 - np.sqrt(r2) * inv_h
+    return c20 * a * a * a
+
+
 def kernel_value(r: np.ndarray, h: float, dim: int) -> np.ndarray:
     """Vectorised W(r) for tests and post-processing."""
     r = np.asarray(r, dtype=np.float64)

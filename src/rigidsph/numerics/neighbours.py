@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit, prange
 
 from .dims import dim_tag
-from .kernel import sigma
+from .kernel import pair_fw, sigma
 
 
 @dataclass
@@ -178,8 +178,7 @@ def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p):
         dxp[p, 1] = d1
     if d > 2:
         dxp[p, 2] = d2
-    a_ = 1.0 - np.sqrt(r2) * inv_h
-    fwp[p] = c20 * a_ * a_ * a_
+    fwp[p] = pair_fw(r2, inv_h, c20)
     ir2p[p] = 1.0 / r2 if r2 > 0.0 else 0.0
 
 

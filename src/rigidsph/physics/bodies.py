@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from ..numerics.kernel import pair_fw, sigma
+
 WALL, FREE, FIXED, PRESCRIBED = 0, 1, 2, 3
 MOTION_CODES = {"free": FREE, "fixed": FIXED, "prescribed": PRESCRIBED}
 
@@ -172,7 +174,6 @@ def ghost_pair_forces(
     start,
     nbr,
     dx,
-    fw,
     vol,
     rho,
     p,
@@ -190,8 +191,11 @@ def ghost_pair_forces(
     """Force on each solid from its static ghosts (METHOD §6.2 baseline): minus the sum of the
     symmetric SPH pressure and Morris viscous pair forces that the ghosts exert on fluid
     particles, f_ig = −m_i m_g (P_i/ρ_i² + P_g/ρ_g²)∇_iW_ig + m_i m_g 2μ/(ρ_iρ_g)
-    W'_ig r/(r² + 0.01h²) (V_i − V_g). Serial, hence deterministic."""
+    W'_ig r/(r² + 0.01h²) (V_i − V_g). Serial, hence deterministic. W'/r is recomputed from
+    r² (the step has replaced the stored one by the pair weights, solver.kernels)."""
     d = dx.shape[1]
+    inv_h = 1.0 / h
+    c20 = -20.0 * sigma(h, d) * inv_h * inv_h
     fp[:, :] = 0.0
     fv[:, :] = 0.0
     tp[:] = 0.0
@@ -210,13 +214,14 @@ def ghost_pair_forces(
                 continue
             mi = rho[i] * vol[i]
             r2 = dx[p_, 0] * dx[p_, 0] + dx[p_, 1] * dx[p_, 1]
+            fw = pair_fw(r2, inv_h, c20)
             # ∇_i W_ig = (W'/r)(r_i − r_g) = −F dx (dx = r_g − r_i for this pair)
             cp = -mi * mg * (p[i] / (rho[i] * rho[i]) + p[g] / (rho[g] * rho[g]))
-            gx = -fw[p_] * dx[p_, 0]
-            gy = -fw[p_] * dx[p_, 1]
+            gx = -fw * dx[p_, 0]
+            gy = -fw * dx[p_, 1]
             fgx += cp * gx
             fgy += cp * gy
-            cv = mi * mg * 2.0 * mu / (rho[i] * rho[g]) * fw[p_] * r2 / (r2 + eta2)
+            cv = mi * mg * 2.0 * mu / (rho[i] * rho[g]) * fw * r2 / (r2 + eta2)
             gvx += cv * (v[i, 0] - v[g, 0])
             gvy += cv * (v[i, 1] - v[g, 1])
         # force on the solid = − force on the fluid

@@ -147,12 +147,14 @@ class Stepper:
         pr = s.params
         nl = self.nl
         nf, n = s.nf, s.n
-        args = (*nl.pairs, s.vol)
+        # after the first sweep of the step, nl.fw and nl.ir2 hold the pair weights wf, wl
+        wf, wl = nl.fw, nl.ir2
+        geo = (nl.start, nl.nbr, nl.dx)
         tm = self.timer
         t0 = time.perf_counter()
         if not velocity_done:
             K.velocity_pass_kernel(
-                self.dimt, 0, n, nf, *args, self.B, self.Bhat, s.v, self.gradv, self.lapv
+                self.dimt, 0, n, nf, *geo, wf, wl, self.B, s.v, self.gradv, self.lapv
             )
             t0 = tm.add("velocity_pass", t0)
         if pr.boundary == "single_layer" and n > nf:
@@ -160,7 +162,8 @@ class Stepper:
                 nf,
                 n,
                 nf,
-                *args,
+                *geo,
+                wf,
                 self.B,
                 pr.h,
                 self.lapv,
@@ -181,7 +184,7 @@ class Stepper:
             s.rho[nf:] = self.rho_out[nf:]
             t0 = tm.add("wall_pressure", t0)
         K.pressure_pass_kernel(
-            self.dimt, 0, n, *args, self.B, self.Bhat, s.rho, s.p, self.gradp, self.dcomp
+            self.dimt, 0, n, *geo, wf, wl, self.B, s.rho, s.p, self.gradp, self.dcomp
         )
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
@@ -195,7 +198,8 @@ class Stepper:
                 lo,
                 hi,
                 nf,
-                *args,
+                *geo,
+                wf,
                 self.B,
                 s.rho,
                 self.inv_rho,
@@ -259,7 +263,6 @@ class Stepper:
                 nl.start,
                 nl.nbr,
                 nl.dx,
-                nl.fw,
                 s.vol,
                 s.rho,
                 s.p,
@@ -383,8 +386,9 @@ class Stepper:
         st0 = sol.copy_state()
         free = sol.free_indices()
         # ---- stage 1: rates at step n (solid accelerations a_b: latest known, §6.1). The
-        # solid velocities are set first, so that the correction tensors and the first
-        # velocity pass run as one sweep over the pairs.
+        # solid velocities are set first, so that the correction tensors, the pair weights
+        # (which replace nl.fw and nl.ir2, kernels module docstring) and the first velocity
+        # pass run as one sweep over the pairs.
         sol.apply_prescribed(t)
         self._solid_kinematics(False)
         t0 = time.perf_counter()

@@ -11,8 +11,20 @@ D. ``rates_kernel`` on fluid (and ghost) particles: D_wide, ⟨∇·V⟩ and the
    dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + g_eff + f,  dρ/dt = −ρ[⟨∇·V⟩ + Δt (D_wide − D_compact)],
    and, when asked, the particle-shifting displacement of §8 (Xu et al. 2009).
 
-Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles. Pair data
-(``dx`` = r_ij, ``fw`` = W'/r, ``ir2`` = 1/r²) as in :mod:`rigidsph.numerics.neighbours`.
+Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles.
+
+Pair weights. The neighbour search stores, per pair, ``dx`` = r_ij, F_ij = W'/r and 1/r²
+(:mod:`rigidsph.numerics.neighbours`). The volumes ω_j and the correction tensors are frozen
+for the whole step (METHOD §8), so the first sweep of a step
+(`correction_velocity_kernel`) replaces those two per-pair numbers, in place, by the two
+weights that every later pass needs:
+
+* ``wf`` = ω_j F_ij, the gradient weight (Σ_j wf (u_j − u_i) r_ij = Σ_j ω_j (u_j − u_i) ∇W);
+* ``wl`` = 2 ω_j F_ij (r_ij·B̂_i·r_ij)/r_ij², the Laplacian weight of METHOD §3.
+
+The later passes then read them instead of gathering ω_j and contracting B̂_i again, pair
+by pair, in each of their four sweeps; the products are formed exactly as before, so the
+results are bitwise those of the unweighted formulas (tests/test_solver_kernels.py).
 """
 
 from __future__ import annotations
@@ -33,9 +45,7 @@ def wall_pressure_kernel(
     start,
     nbr,
     dx,
-    fw,
-    ir2,
-    vol,
+    wf,
     B,
     h,
     lapv,
@@ -60,6 +70,7 @@ def wall_pressure_kernel(
     P, explicit); with ``include_solid`` the full B_b is used and the other solid particles
     enter with their previous pressures (a Jacobi sweep). When the sum of the weights Σ c_j
     is not positive (no fluid on the normal side), P_b keeps its previous value.
+    ``wf`` = ω_j W'/r per pair (see the module docstring).
     """
     d = dx.shape[1]
     sig = sigma(h, d)
@@ -94,7 +105,7 @@ def wall_pressure_kernel(
                 j = nbr[p_]
                 if j >= nf:
                     continue
-                c = -vol[j] * fw[p_]
+                c = -wf[p_]
                 x0 = dx[p_, 0]
                 x1 = dx[p_, 1] if d > 1 else 0.0
                 x2 = dx[p_, 2] if d > 2 else 0.0
@@ -157,7 +168,7 @@ def wall_pressure_kernel(
                 proj += dx[p_, 1] * bn1
             if d > 2:
                 proj += dx[p_, 2] * bn2
-            cj = vol[j] * fw[p_] * proj / (0.5 * (rb + rho[j]))
+            cj = wf[p_] * proj / (0.5 * (rb + rho[j]))
             sc += cj
             scp += cj * p[j]
         rhs = 0.0
@@ -172,9 +183,39 @@ def wall_pressure_kernel(
 
 
 @njit(cache=True, inline="always")
-def velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out):
+def pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat):
+    """Turn row i's pair data into its weights, in place: ``fw`` → wf = ω_j F_ij and
+    ``ir2`` → wl = 2 ω_j F_ij (r·B̂_i·r)/r² (module docstring). Each pair belongs to one row,
+    so rows may be converted in parallel."""
+    d = len(dimt)  # compile-time dimension (see numerics.dims)
+    b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
+    for p_ in range(start[i], start[i + 1]):
+        x0 = dx[p_, 0]
+        ebe = b00 * x0 * x0
+        if d > 1:
+            x1 = dx[p_, 1]
+            ebe += x1 * (b01 * x0 + b11 * x1)
+        if d > 2:
+            x2 = dx[p_, 2]
+            ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
+        c = vol[nbr[p_]] * fw[p_]
+        ir2[p_] = 2.0 * c * ir2[p_] * ebe
+        fw[p_] = c
+
+
+@njit(cache=True, parallel=True)
+def pair_weights_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, Bhat):
+    """`pair_weights_row` for every particle in [lo, hi) (the step fuses it into
+    `correction_velocity_kernel`)."""
+    for i in prange(lo, hi):
+        pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat)
+
+
+@njit(cache=True, inline="always")
+def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out):
     """⟨∇V⟩_i (s5) and, for a fluid particle (i < nf), ⟨∇²V⟩_i (s14) from the same pairs
-    while they are in cache (the Laplacian needs ⟨∇V⟩_i itself)."""
+    while they are in cache (the Laplacian needs ⟨∇V⟩_i itself); ``wf``, ``wl`` are the pair
+    weights of the module docstring."""
     d = len(dimt)  # compile-time dimension (see numerics.dims)
     vi0 = v[i, 0]
     vi1 = v[i, 1] if d > 1 else 0.0
@@ -182,46 +223,47 @@ def velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_ou
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
     for p_ in range(start[i], start[i + 1]):
         j = nbr[p_]
-        c = vol[j] * fw[p_]
+        c = wf[p_]
         x0 = dx[p_, 0]
-        x1 = dx[p_, 1] if d > 1 else 0.0
-        x2 = dx[p_, 2] if d > 2 else 0.0
         dv0 = c * (v[j, 0] - vi0)
         g00 += dv0 * x0
-        g01 += dv0 * x1
-        g02 += dv0 * x2
         if d > 1:
+            x1 = dx[p_, 1]
             dv1 = c * (v[j, 1] - vi1)
+            g01 += dv0 * x1
             g10 += dv1 * x0
             g11 += dv1 * x1
-            g12 += dv1 * x2
         if d > 2:
+            x2 = dx[p_, 2]
             dv2 = c * (v[j, 2] - vi2)
+            g02 += dv0 * x2
+            g12 += dv1 * x2
             g20 += dv2 * x0
             g21 += dv2 * x1
             g22 += dv2 * x2
     # G[q, a] = Σ_b B[a, b] g[q, b], kept in registers for the Laplacian loop
     G00 = G01 = G02 = G10 = G11 = G12 = G20 = G21 = G22 = 0.0
-    ba0 = B[i, 0, 0]
-    ba1 = B[i, 0, 1] if d > 1 else 0.0
-    ba2 = B[i, 0, 2] if d > 2 else 0.0
-    G00 = ba0 * g00 + ba1 * g01 + ba2 * g02
-    G10 = ba0 * g10 + ba1 * g11 + ba2 * g12
-    G20 = ba0 * g20 + ba1 * g21 + ba2 * g22
-    if d > 1:
-        ba0 = B[i, 1, 0]
-        ba1 = B[i, 1, 1]
-        ba2 = B[i, 1, 2] if d > 2 else 0.0
-        G01 = ba0 * g00 + ba1 * g01 + ba2 * g02
-        G11 = ba0 * g10 + ba1 * g11 + ba2 * g12
-        G21 = ba0 * g20 + ba1 * g21 + ba2 * g22
-    if d > 2:
-        ba0 = B[i, 2, 0]
-        ba1 = B[i, 2, 1]
-        ba2 = B[i, 2, 2]
-        G02 = ba0 * g00 + ba1 * g01 + ba2 * g02
-        G12 = ba0 * g10 + ba1 * g11 + ba2 * g12
-        G22 = ba0 * g20 + ba1 * g21 + ba2 * g22
+    if d == 1:
+        G00 = B[i, 0, 0] * g00
+    elif d == 2:
+        G00 = B[i, 0, 0] * g00 + B[i, 0, 1] * g01
+        G10 = B[i, 0, 0] * g10 + B[i, 0, 1] * g11
+        G01 = B[i, 1, 0] * g00 + B[i, 1, 1] * g01
+        G11 = B[i, 1, 0] * g10 + B[i, 1, 1] * g11
+    else:
+        for a in range(3):
+            ba0 = B[i, a, 0]
+            ba1 = B[i, a, 1]
+            ba2 = B[i, a, 2]
+            r0 = ba0 * g00 + ba1 * g01 + ba2 * g02
+            r1 = ba0 * g10 + ba1 * g11 + ba2 * g12
+            r2 = ba0 * g20 + ba1 * g21 + ba2 * g22
+            if a == 0:
+                G00, G10, G20 = r0, r1, r2
+            elif a == 1:
+                G01, G11, G21 = r0, r1, r2
+            else:
+                G02, G12, G22 = r0, r1, r2
     gradv_out[i, 0, 0] = G00
     if d > 1:
         gradv_out[i, 0, 1] = G01
@@ -235,21 +277,24 @@ def velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_ou
         gradv_out[i, 2, 2] = G22
     if i >= nf:
         return
-    b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
     l0 = 0.0
     l1 = 0.0
     l2 = 0.0
     for p_ in range(start[i], start[i + 1]):
         j = nbr[p_]
+        cl = wl[p_]
         x0 = dx[p_, 0]
-        x1 = dx[p_, 1] if d > 1 else 0.0
-        x2 = dx[p_, 2] if d > 2 else 0.0
-        ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-        cl = 2.0 * vol[j] * fw[p_] * ir2[p_] * ebe
-        l0 += cl * ((vi0 - v[j, 0]) - (x0 * G00 + x1 * G01 + x2 * G02))
-        if d > 1:
+        if d == 1:
+            l0 += cl * ((vi0 - v[j, 0]) - x0 * G00)
+        elif d == 2:
+            x1 = dx[p_, 1]
+            l0 += cl * ((vi0 - v[j, 0]) - (x0 * G00 + x1 * G01))
+            l1 += cl * ((vi1 - v[j, 1]) - (x0 * G10 + x1 * G11))
+        else:
+            x1 = dx[p_, 1]
+            x2 = dx[p_, 2]
+            l0 += cl * ((vi0 - v[j, 0]) - (x0 * G00 + x1 * G01 + x2 * G02))
             l1 += cl * ((vi1 - v[j, 1]) - (x0 * G10 + x1 * G11 + x2 * G12))
-        if d > 2:
             l2 += cl * ((vi2 - v[j, 2]) - (x0 * G20 + x1 * G21 + x2 * G22))
     lapv_out[i, 0] = l0
     if d > 1:
@@ -259,38 +304,37 @@ def velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_ou
 
 
 @njit(cache=True, parallel=True)
-def velocity_pass_kernel(
-    dimt, lo, hi, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out
-):
+def velocity_pass_kernel(dimt, lo, hi, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out):
     """`velocity_row` for every particle in [lo, hi)."""
     for i in prange(lo, hi):
-        velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out)
+        velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out)
 
 
 @njit(cache=True, parallel=True)
 def correction_velocity_kernel(
     dimt, lo, hi, nf, start, nbr, dx, fw, ir2, vol, tables, B, Bhat, flag, v, gradv_out, lapv_out
 ):
-    """B_i, B̂_i (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)) and
-    then the first stage's `velocity_row` of each particle in one sweep, so that the velocity
-    pass finds the pairs still in cache."""
+    """The first sweep of a step, one row at a time while its pairs are in cache: B_i, B̂_i
+    (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)), then the row's
+    pair weights (`pair_weights_row`: on return ``fw`` holds wf and ``ir2`` holds wl), then
+    the first stage's `velocity_row`."""
     d = dx.shape[1]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
         scratch = correction_scratch(d, tables)
         for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
             correction_row(i, start, nbr, dx, fw, ir2, vol, tables, True, scratch, B, Bhat, flag)
-            velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, vol, B, Bhat, v, gradv_out, lapv_out)
+            pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat)
+            velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out)
 
 
 @njit(cache=True, parallel=True)
-def pressure_pass_kernel(
-    dimt, lo, hi, start, nbr, dx, fw, ir2, vol, B, Bhat, rho, p, gradp_out, dcomp_out
-):
+def pressure_pass_kernel(dimt, lo, hi, start, nbr, dx, wf, wl, B, rho, p, gradp_out, dcomp_out):
     """⟨∇P⟩ (s5) and D_compact (s18) for particles in [lo, hi), one loop.
 
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
     linear in ⟨∇P⟩_i is accumulated as a vector and contracted once ⟨∇P⟩_i is known.
+    ``wf``, ``wl``: the pair weights of the module docstring (wl carries B̂_i).
     """
     for i in prange(lo, hi):
         d = len(dimt)  # compile-time dimension (see numerics.dims)
@@ -303,23 +347,22 @@ def pressure_pass_kernel(
         dc = 0.0
         pi = p[i]
         rhoi = rho[i]
-        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
         for p_ in range(start[i], start[i + 1]):
             j = nbr[p_]
             x0 = dx[p_, 0]
-            x1 = dx[p_, 1] if d > 1 else 0.0
-            x2 = dx[p_, 2] if d > 2 else 0.0
-            wv = vol[j] * fw[p_]
-            c = wv * (p[j] - pi)
+            c = wf[p_] * (p[j] - pi)
+            cl = wl[p_]  # 2 ω W' (e·B̂·e) / r
             gp0 += c * x0
-            gp1 += c * x1
-            gp2 += c * x2
-            ebe = b00 * x0 * x0 + x1 * (b01 * x0 + b11 * x1) + x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-            cl = 2.0 * wv * ir2[p_] * ebe  # 2 ω W' (e·B̂·e) / r
-            dc += cl * (pi - p[j]) / (0.5 * (rhoi + rho[j]))
             se0 += cl * x0
-            se1 += cl * x1
-            se2 += cl * x2
+            if d > 1:
+                x1 = dx[p_, 1]
+                gp1 += c * x1
+                se1 += cl * x1
+            if d > 2:
+                x2 = dx[p_, 2]
+                gp2 += c * x2
+                se2 += cl * x2
+            dc += cl * (pi - p[j]) / (0.5 * (rhoi + rho[j]))
         dcomp = dc
         for a in range(d):
             s_ = B[i, a, 0] * gp0
@@ -345,9 +388,7 @@ def rates_kernel(
     start,
     nbr,
     dx,
-    fw,
-    ir2,
-    vol,
+    wf,
     B,
     rho,
     inv_rho,
@@ -370,7 +411,8 @@ def rates_kernel(
     D_wide,i = Σ_j ω_j (⟨∇P⟩_j/ρ_j − ⟨∇P⟩_i/ρ_i) · B_i·∇W_ij (s17);
     dρ/dt = −ρ_i[⟨∇·V⟩_i + Δt (D_wide − D_compact)] when ``modified``, else −ρ_i⟨∇·V⟩_i;
     dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + accel_extra (only when ``momentum``; ghosts: False).
-    ``inv_rho`` = 1/ρ per particle (one division per particle instead of one per pair).
+    ``inv_rho`` = 1/ρ per particle (one division per particle instead of one per pair);
+    ``wf`` = ω_j W'/r per pair (module docstring).
 
     With ``want_shift``, the same pair loop also stores the geometric part of the particle
     shifting of §8 (Xu et al. 2009) for the fluid particles (i < nf):
@@ -401,28 +443,37 @@ def rates_kernel(
                 x1 = dx[p_, 1] if d > 1 else 0.0
                 x2 = dx[p_, 2] if d > 2 else 0.0
                 if shift_here:
-                    ir = math.sqrt(ir2[p_])  # 1/r (0 for a coincident pair)
-                    rsum += (x0 * x0 + x1 * x1 + x2 * x2) * ir
-                    c3 = ir2[p_] * ir
+                    # 1/r² as the neighbour search forms it (its own 1/r² slot now holds wl)
+                    r2 = x0 * x0
+                    if d > 1:
+                        r2 += x1 * x1
+                    if d > 2:
+                        r2 += x2 * x2
+                    ir2 = 1.0 / r2 if r2 > 0.0 else 0.0
+                    ir = math.sqrt(ir2)  # 1/r (0 for a coincident pair)
+                    rsum += r2 * ir
+                    c3 = ir2 * ir
                     s0 += c3 * x0
-                    s1 += c3 * x1
-                    s2 += c3 * x2
+                    if d > 1:
+                        s1 += c3 * x1
+                    if d > 2:
+                        s2 += c3 * x2
                 if not modified:
                     continue
                 j = nbr[p_]
-                c = vol[j] * fw[p_]
+                c = wf[p_]
                 inv_rj = inv_rho[j]  # 1/ρ_j, precomputed per particle
                 g0 = c * (gradp[j, 0, 0] * inv_rj - gi0)
                 t00 += g0 * x0
-                t01 += g0 * x1
-                t02 += g0 * x2
                 if d > 1:
                     g1 = c * (gradp[j, 0, 1] * inv_rj - gi1)
+                    t01 += g0 * x1
                     t10 += g1 * x0
                     t11 += g1 * x1
-                    t12 += g1 * x2
                 if d > 2:
                     g2 = c * (gradp[j, 0, 2] * inv_rj - gi2)
+                    t02 += g0 * x2
+                    t12 += g1 * x2
                     t20 += g2 * x0
                     t21 += g2 * x1
                     t22 += g2 * x2
