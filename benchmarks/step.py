@@ -77,18 +77,24 @@ def main(argv=None) -> int:
     if a.child:
         print(json.dumps(_child(a.dx[0], a.steps)))
         return 0
+
+    def child(dx: float, steps: int, threads: int) -> dict:
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)],
+            env=dict(os.environ, NUMBA_NUM_THREADS=str(threads)),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    # a small run first fills Numba's cache, so that every measured child loads compiled
+    # kernels and its peak memory is the simulation's, not the compiler's
+    child(2.5e-4, 1, 1)
     results = []
     for dx in a.dx:
         for th in a.threads:
-            env = dict(os.environ, NUMBA_NUM_THREADS=str(th))
-            out = subprocess.run(
-                [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(a.steps)],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            r = json.loads(out.stdout.strip().splitlines()[-1])
+            r = child(dx, a.steps, th)
             results.append(r)
             ph = ", ".join(
                 f"{k} {1e3 * v:.1f}"

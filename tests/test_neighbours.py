@@ -443,3 +443,35 @@ def test_index_buffer_overflow_falls_back_to_a_second_sweep(dim, periodic, overf
     fw_scale = 20.0 * sigma(h, dim) / h**2  # |W'/r| at r = 0
     np.testing.assert_allclose(nl.fw, ref[3], rtol=0, atol=1e-12 * fw_scale)
     np.testing.assert_allclose(nl.ir2, ref[4], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("overflow", ["all", "none"])
+def test_build_sums_the_shifting_geometry_of_xu_et_al(dim, periodic, overflow):
+    """With ``shift_geom``, the build stores r̄_i² Σ_j r_ij/|r_ij|³, r̄_i the mean neighbour
+    distance (METHOD §8), from both store paths (buffered rows and overflowing rows), to
+    1e-12 of its size (round-off of sums of up to ~60 terms); the pairs are those of a build
+    without it."""
+    rng = np.random.default_rng([43, dim, periodic])
+    h = 0.2
+    x = np.vstack([rng.random((150, dim)), 0.5 + 0.1 * rng.random((60, dim))])
+    box = np.ones(dim) if periodic else None
+    search = NeighbourSearch(dim, h, box)
+    plain = search.build(x)
+    plain = (plain.start.copy(), plain.nbr.copy(), plain.dx.copy(), plain.fw.copy())
+    if overflow == "all":
+        search.width = 1
+    geom = np.full((len(x), dim), np.nan)
+    nl = search.build(x, geom)
+    assert np.array_equal(nl.start, plain[0]) and np.array_equal(nl.nbr, plain[1])
+    np.testing.assert_allclose(nl.dx, plain[2], rtol=0, atol=1e-15)
+    i = np.repeat(np.arange(len(x)), np.diff(nl.start))
+    r = np.sqrt((nl.dx**2).sum(axis=1))
+    cnt = np.bincount(i, minlength=len(x))
+    rbar = np.bincount(i, weights=r, minlength=len(x)) / np.maximum(cnt, 1)
+    s = np.stack([np.bincount(i, weights=nl.dx[:, a] / r**3, minlength=len(x)) for a in range(dim)])
+    ref = s.T * (rbar**2)[:, None]
+    np.testing.assert_allclose(geom, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    with pytest.raises(ValueError, match="shift_geom has 3 rows"):
+        search.build(x, np.empty((3, dim)))

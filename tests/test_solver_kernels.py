@@ -1,9 +1,10 @@
 """The fused solver passes give what their unfused definitions give.
 
 The step fuses work to save sweeps over the pair list (docs/performance.md): the correction
-tensors with the first velocity pass, and the particle-shifting geometry with the rates pass.
-These tests pin each fused kernel to the separate computation it replaces — bitwise where
-the arithmetic is the same, to round-off where it is re-associated.
+tensors, the pair weights and the first velocity pass run as one sweep (the shifting
+geometry, summed by the neighbour search, is pinned in tests/test_neighbours.py). These
+tests pin each fused kernel to the separate computation it replaces — bitwise where the
+arithmetic is the same, to round-off where it is re-associated.
 """
 
 from __future__ import annotations
@@ -111,47 +112,3 @@ def test_weighted_passes_are_the_consistent_operators_of_the_raw_pairs(dim):
     pref = np.empty((n, 1, dim))
     gradient_kernel(dimt, 0, n, *nl.pairs, vol, B, p[:, None], pref)
     close(gp, pref)
-
-
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("modified", [True, False])
-def test_rates_pass_sums_the_shifting_geometry_of_xu_et_al(dim, modified):
-    """shift_geom_i = r̄_i² Σ_j r_ij / |r_ij|³ with r̄_i the mean neighbour distance (METHOD §8),
-    for fluid particles; the rates themselves do not depend on whether it is summed."""
-    x, vol, v, nf, h = cloud(dim, 1)
-    n = len(x)
-    rng = np.random.default_rng(7)
-    nl = find_neighbours(x, h)
-    pairs = (nl.start, nl.nbr, nl.dx, vol[nl.nbr] * nl.fw)  # wf, the gradient weight
-    B = np.tile(np.eye(dim), (n, 1, 1)) + 0.1 * rng.normal(size=(n, dim, dim))
-    rho = 1000.0 * (1.0 + 0.01 * rng.normal(size=n))
-    gradv = rng.normal(size=(n, dim, dim))
-    gradp = rng.normal(size=(n, 1, dim))
-    lapv = rng.normal(size=(n, dim))
-    dcomp = rng.normal(size=n)
-    extra = np.zeros(dim)
-
-    def rates(want_shift):
-        dv, dr, sg = np.zeros((n, dim)), np.zeros(n), np.full((n, dim), np.nan)
-        K.rates_kernel(
-            dim_tag(dim), 0, n, nf, *pairs, B, rho, 1.0 / rho, gradv, gradp, lapv, dcomp, 1e-3, extra,
-            1e-4, modified, True, want_shift, dv, dr, sg,
-        )  # fmt: skip
-        return dv, dr, sg
-
-    dv0, dr0, _ = rates(False)
-    dv1, dr1, sg = rates(True)
-    assert np.array_equal(dv0, dv1) and np.array_equal(dr0, dr1)
-    i = np.repeat(np.arange(n), np.diff(nl.start))
-    r = np.sqrt((nl.dx**2).sum(axis=1))
-    cnt = np.bincount(i, minlength=n)
-    rbar = np.bincount(i, weights=r, minlength=n) / np.maximum(cnt, 1)
-    ref = (
-        np.stack(
-            [np.bincount(i, weights=nl.dx[:, a] / r**3, minlength=n) for a in range(dim)], axis=1
-        )
-        * (rbar**2)[:, None]
-    )
-    scale = np.abs(ref[:nf]).max()
-    np.testing.assert_allclose(sg[:nf], ref[:nf], rtol=0, atol=1e-12 * scale)
-    assert np.all(np.isnan(sg[nf:]))  # solid (ghost) rows are not shifted

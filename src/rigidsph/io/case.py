@@ -1176,17 +1176,17 @@ def _check_resolution_and_memory(r: dict, warnings: list[str]) -> None:
                 "resolution.dx",
                 dx,
             )
-        if r["domain"]["periodic"][k]:
-            n = ext[k] / dx
-            m = round(n)
-            if abs(n - m) > 1e-6 * max(1.0, n):
-                a, b = ext[k] / max(m, 1), ext[k] / (m + 1)
-                raise CaseError(
-                    f"must divide the periodic {AXES[k]} length {ext[k]:g} m "
-                    f"({n:.6g} spacings); e.g. dx = {a:.6g} or {b:.6g}",
-                    "resolution.dx",
-                    dx,
-                )
+        # the fluid lattice fills the domain box (physics.walls.lattice_counts, same test)
+        n = ext[k] / dx
+        m = round(n)
+        if abs(m * dx - ext[k]) > 1e-9 * ext[k]:
+            kind = "periodic " if r["domain"]["periodic"][k] else ""
+            raise CaseError(
+                f"must divide the {kind}{AXES[k]} length {ext[k]:g} m of the domain "
+                f"({n:.6g} spacings); e.g. dx = {_dividing_spacings(ext[:dim], dx)}",
+                "resolution.dx",
+                dx,
+            )
     if r["numerics"]["boundary"] == "static_ghost":
         layers = r["numerics"]["ghost_layers"]
         hf = r["resolution"]["h_factor"]
@@ -1197,6 +1197,29 @@ def _check_resolution_and_memory(r: dict, warnings: list[str]) -> None:
                 "numerics.ghost_layers",
                 layers,
             )
+
+
+def _dividing_spacings(lengths, dx: float) -> str:
+    """The nearest spacings below and above dx that divide every length (searched among
+    L_0/m for the m nearest L_0/dx), as text for an error message."""
+    n0 = lengths[0] / dx
+
+    def divides(c):
+        return all(abs(round(L / c) * c - L) <= 1e-9 * L for L in lengths)
+
+    below = next(
+        (
+            lengths[0] / m
+            for m in range(math.ceil(n0), math.ceil(n0) + 1000)
+            if divides(lengths[0] / m)
+        ),
+        None,
+    )
+    above = next(
+        (lengths[0] / m for m in range(math.floor(n0), 0, -1) if divides(lengths[0] / m)), None
+    )
+    found = [f"{c:.6g}" for c in (below, above) if c is not None]
+    return " or ".join(found) if found else "a common divisor of the domain lengths"
 
 
 def _check_bodies(r: dict, warnings: list[str]) -> None:

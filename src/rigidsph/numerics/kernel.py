@@ -58,10 +58,10 @@ def dwdr_over_r(r, h, sig):
 
 
 @njit(cache=True, inline="always")
-def pair_fw(r2, inv_h, c20):
-    """W'(r)/r of a pair within the support (r² < h²) from r², 1/h and c20 = −20 σ/h²: the
+def pair_fw(r, inv_h, c20):
+    """W'(r)/r of a pair within the support (r < h) from r, 1/h and c20 = −20 σ/h²: the
     form the neighbour search stores, so that a kernel recomputing it gets the same bits."""
-    a = 1.0 - np.sqrt(r2) * inv_h
+    a = 1.0 - r * inv_h
     return c20 * a * a * a
 
 

@@ -171,15 +171,32 @@ def _gather_sorted(x, order, box, xs):
 
 @njit(cache=True, inline="always")
 def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p):
-    """Write pair p: neighbour j, r_ij = (d0, d1, d2), W'/r and 1/r² (0 when coincident)."""
+    """Write pair p: neighbour j, r_ij = (d0, d1, d2), W'/r and 1/r² (0 when coincident);
+    return r_ij and 1/r_ij³ (0 when coincident) for the shifting geometry."""
     nbr[p] = j
     dxp[p, 0] = d0
     if d > 1:
         dxp[p, 1] = d1
     if d > 2:
         dxp[p, 2] = d2
-    fwp[p] = pair_fw(r2, inv_h, c20)
-    ir2p[p] = 1.0 / r2 if r2 > 0.0 else 0.0
+    r = np.sqrt(r2)
+    fwp[p] = pair_fw(r, inv_h, c20)
+    ir2 = 1.0 / r2 if r2 > 0.0 else 0.0
+    ir2p[p] = ir2
+    return r, ir2 * (r * ir2)
+
+
+@njit(cache=True, inline="always")
+def _store_geom(geom, i, d, cnt, rsum, s0, s1, s2):
+    """Shifting geometry of row i (Xu et al. 2009, METHOD §8): r̄_i² Σ_j r_ij/r_ij³ with
+    r̄_i = Σ_j r_ij / N_i the mean neighbour distance."""
+    rbar = rsum / cnt if cnt > 0 else 0.0
+    rb2 = rbar * rbar
+    geom[i, 0] = rb2 * s0
+    if d > 1:
+        geom[i, 1] = rb2 * s1
+    if d > 2:
+        geom[i, 2] = rb2 * s2
 
 
 @njit(cache=True, parallel=True)
@@ -201,6 +218,7 @@ def _pair_pass(
     fwp,
     ir2p,
     buf,
+    geom,
 ):
     """Count (``fill_mode`` False) or store (True) the pairs of every particle.
 
@@ -209,9 +227,11 @@ def _pair_pass(
     images are handled by a per-cell shift instead of a per-pair minimum-image test.
     While counting, the first ``buf.shape[1]`` neighbour indices of each particle are
     recorded in ``buf`` so that the store pass (`_store_from_buffer`) need not search again;
-    a fill pass only visits the particles whose row overflowed that buffer.
+    a fill pass only visits the particles whose row overflowed that buffer, and stores their
+    shifting geometry in ``geom`` when it has rows (`_store_geom`).
     """
     width = buf.shape[1]
+    want_geom = geom.shape[0] > 0
     n, d = x.shape
     h2 = h * h
     sig = sigma(h, d)
@@ -240,6 +260,10 @@ def _pair_pass(
             xi2 -= box[2] * np.floor(xi2 / box[2])
         cnt = 0
         p = start[i] if fill_mode else 0
+        rsum = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
         for o2 in range(a2, b2):
             k2, s2 = _wrap(c2 + o2, n2, box[2])
             if k2 < 0:
@@ -279,23 +303,33 @@ def _pair_pass(
                             j = order[q]
                             if j != i:
                                 if fill_mode:
-                                    _store_pair(
+                                    r, ir3 = _store_pair(
                                         p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p
                                     )
                                     p += 1
+                                    rsum += r
+                                    g0 += ir3 * d0
+                                    if d > 1:
+                                        g1 += ir3 * d1
+                                    if d > 2:
+                                        g2 += ir3 * d2
                                 else:
                                     if cnt < width:
                                         buf[i, cnt] = j
                                     cnt += 1
         if not fill_mode:
             start[i + 1] = cnt
+        elif want_geom:
+            _store_geom(geom, i, d, p - start[i], rsum, g0, g1, g2)
 
 
 @njit(cache=True, parallel=True)
-def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p):
+def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
     """Store the pairs of every particle whose neighbours all fit in ``buf`` (the others
-    are stored by a fill pass of `_pair_pass`), with minimum-image r_ij on periodic axes."""
+    are stored by a fill pass of `_pair_pass`), with minimum-image r_ij on periodic axes,
+    and their shifting geometry in ``geom`` when it has rows (`_store_geom`)."""
     n, d = x.shape
+    want_geom = geom.shape[0] > 0
     width = buf.shape[1]
     sig = sigma(h, d)
     inv_h = 1.0 / h
@@ -309,6 +343,10 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p):
         xi0 = x[i, 0]
         xi1 = x[i, 1] if d > 1 else 0.0
         xi2 = x[i, 2] if d > 2 else 0.0
+        rsum = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
         for k in range(cnt):
             j = buf[i, k]
             d0 = xi0 - x[j, 0]
@@ -327,7 +365,15 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p):
                 if box[2] > 0.0:
                     d2 -= box[2] * np.round(d2 / box[2])
                 r2 += d2 * d2
-            _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p)
+            r, ir3 = _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p)
+            rsum += r
+            g0 += ir3 * d0
+            if d > 1:
+                g1 += ir3 * d1
+            if d > 2:
+                g2 += ir3 * d2
+        if want_geom:
+            _store_geom(geom, i, d, cnt, rsum, g0, g1, g2)
 
 
 class NeighbourSearch:
@@ -354,7 +400,7 @@ class NeighbourSearch:
             self._buf = np.empty((n, self.width), dtype=np.int32)
             self._n = n
 
-    def _sweep(self, x, fill, nbr, dxp, fwp, ir2p):
+    def _sweep(self, x, fill, nbr, dxp, fwp, ir2p, geom):
         g = self._g
         _pair_pass(
             self._dimt,
@@ -374,6 +420,7 @@ class NeighbourSearch:
             fwp,
             ir2p,
             self._buf,
+            geom,
         )
 
     def _count(self, x: np.ndarray) -> int:
@@ -393,7 +440,8 @@ class NeighbourSearch:
         start[0] = 0
         _gather_sorted(x, self._order, self.box, self._xs)
         d = self.dim
-        self._sweep(x, False, np.empty(0, np.int32), np.empty((0, d)), np.empty(0), np.empty(0))
+        none = np.empty((0, d))
+        self._sweep(x, False, np.empty(0, np.int32), none, np.empty(0), np.empty(0), none)
         most = int(start[1:].max()) if n else 0
         np.cumsum(start, out=start)
         return most
@@ -404,9 +452,14 @@ class NeighbourSearch:
         if most > self.width or self.width > 2 * most + 8:
             self.width = max(8, int(1.25 * most) + 4)
 
-    def build(self, x: np.ndarray) -> NeighbourList:
-        """Find all pairs closer than h among the rows of ``x`` (N, d)."""
+    def build(self, x: np.ndarray, shift_geom: np.ndarray | None = None) -> NeighbourList:
+        """Find all pairs closer than h among the rows of ``x`` (N, d). With ``shift_geom``
+        (N, d), also store each particle's particle-shifting geometry r̄_i² Σ_j r_ij/r_ij³
+        (METHOD §8) while the pair distances are at hand."""
         x = np.ascontiguousarray(x, dtype=np.float64)
+        geom = np.empty((0, self.dim)) if shift_geom is None else shift_geom
+        if geom.shape[0] not in (0, x.shape[0]):
+            raise ValueError(f"shift_geom has {geom.shape[0]} rows, expected {x.shape[0]}")
         most = self._count(x)
         start = self._start
         npairs = int(start[-1])
@@ -419,9 +472,10 @@ class NeighbourSearch:
             self._cap = cap
         nbr, dxp = self._nbr[:npairs], self._dx[:npairs]
         fwp, ir2p = self._fw[:npairs], self._ir2[:npairs]
-        _store_from_buffer(self._dimt, x, self.box, self.h, start, self._buf, nbr, dxp, fwp, ir2p)
+        args = (start, self._buf, nbr, dxp, fwp, ir2p, geom)
+        _store_from_buffer(self._dimt, x, self.box, self.h, *args)
         if most > self.width:
-            self._sweep(x, True, nbr, dxp, fwp, ir2p)  # only the rows that overflowed the buffer
+            self._sweep(x, True, nbr, dxp, fwp, ir2p, geom)  # rows that overflowed the buffer
         self._adapt_width(most)
         return NeighbourList(start, nbr, dxp, fwp, ir2p, self.h, self._order)
 

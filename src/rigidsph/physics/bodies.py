@@ -214,7 +214,7 @@ def ghost_pair_forces(
                 continue
             mi = rho[i] * vol[i]
             r2 = dx[p_, 0] * dx[p_, 0] + dx[p_, 1] * dx[p_, 1]
-            fw = pair_fw(r2, inv_h, c20)
+            fw = pair_fw(np.sqrt(r2), inv_h, c20)
             # ∇_i W_ig = (W'/r)(r_i − r_g) = −F dx (dx = r_g − r_i for this pair)
             cp = -mi * mg * (p[i] / (rho[i] * rho[i]) + p[g] / (rho[g] * rho[g]))
             gx = -fw * dx[p_, 0]

@@ -26,7 +26,7 @@ from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
 # loops over the pair list per step: correction 1 + 2 stages × (velocity 2, pressure 1,
-# rates 1, which also sums the shifting geometry); the neighbour search comes on top
+# rates 1); the neighbour search (which also sums the shifting geometry) comes on top
 PAIR_VISITS_PER_STEP = 9
 
 
@@ -58,9 +58,9 @@ def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box
 
 @njit(cache=True, parallel=True)
 def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
-    """Particle shifting (METHOD §8): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric part
-    is ``shift`` on entry, from `kernels.rates_kernel`; on return it holds δr_i), r̄_i the mean
-    neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²)."""
+    """Particle shifting (METHOD §8): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric
+    part is ``shift`` on entry, from the step's neighbour search; on return it holds δr_i),
+    r̄_i the mean neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²)."""
     for i in prange(nf):
         d = len(dimt)  # compile-time dimension (see numerics.dims)
         s0 = shift[i, 0] * coef
@@ -84,6 +84,23 @@ def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
             if box[a] > 0.0:
                 xa -= box[a] * np.floor(xa / box[a])
             x[i, a] = xa
+
+
+@njit(cache=True, parallel=True)
+def _max_speed(v, n):
+    """max_i |v_i| over the first n rows (0 when n = 0), a parallel reduction by blocks."""
+    d = v.shape[1]
+    nblk = (n + 4095) // 4096
+    part = np.zeros(nblk)
+    for b in prange(nblk):
+        m = 0.0
+        for i in range(b * 4096, min(n, (b + 1) * 4096)):
+            s2 = v[i, 0] * v[i, 0]
+            for a in range(1, d):
+                s2 += v[i, a] * v[i, a]
+            m = max(m, s2)
+        part[b] = m
+    return np.sqrt(part.max()) if nblk > 0 else 0.0
 
 
 class PhaseTimer:
@@ -189,15 +206,13 @@ class Stepper:
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
 
-        want_shift = stage == 0 and pr.shifting and pr.beta > 0.0
         np.divide(1.0, s.rho, out=self.inv_rho)
 
-        def rates(lo, hi, modified, momentum, shift):
+        def rates(lo, hi, modified, momentum):
             K.rates_kernel(
                 self.dimt,
                 lo,
                 hi,
-                nf,
                 *geo,
                 wf,
                 self.B,
@@ -212,18 +227,16 @@ class Stepper:
                 dt,
                 modified,
                 momentum,
-                shift,
                 dv,
                 dr,
-                self.shift,
             )
 
-        rates(0, nf, pr.modified_continuity, True, want_shift)
+        rates(0, nf, pr.modified_continuity, True)
         if pr.boundary == "static_ghost" and n > nf:
             # ghost density evolves by the plain continuity equation (§6.2): the outer ghost
             # layers have one-sided supports whose B̂ is ill-conditioned (|B̂| ≈ 50), and the
             # compact term of the modified equation made them blow up within 200 steps
-            rates(nf, n, False, False, False)
+            rates(nf, n, False, False)
         t0 = tm.add("continuity", t0)
         self._body_forces(t)
         tm.add("bodies", t0)
@@ -377,7 +390,8 @@ class Stepper:
         nf, n = s.nf, s.n
         tm = self.timer
         t0 = time.perf_counter()
-        self.nl = nl = self.search.build(s.x)
+        shifting = pr.shifting and pr.beta > 0.0
+        self.nl = nl = self.search.build(s.x, self.shift if shifting else None)
         self.pairs_total += nl.n_pairs
         t0 = tm.add("neighbours", t0)
         nrho = n if pr.boundary == "static_ghost" else nf
@@ -445,8 +459,8 @@ class Stepper:
                 sol.center[k] = st0["center"][k] + dt * sol.velocity[k]
                 sol.angle[k] = st0["angle"][k] + dt * sol.omega[k]
         t0 = tm.add("update", t0)
-        if pr.shifting and pr.beta > 0.0:
-            vmax = float(np.sqrt((s.v[:nf] ** 2).sum(axis=1).max())) if nf else 0.0
+        if shifting:
+            vmax = _max_speed(s.v, nf)
             coef = pr.beta * vmax * dt
             if coef > 0.0:
                 _apply_shift(
@@ -467,7 +481,6 @@ class Stepper:
             t0 = tm.add("shifting", t0)
         self._solid_kinematics(True)
         self._keep_clear()
-        s.eos(0, nrho)
-        s.vol[:nrho] = s.mass[:nrho] / s.rho[:nrho]
+        s.eos(0, nrho, volume=True)
         self.singular_count = int(np.count_nonzero(self.flag & (FLAG_B | FLAG_BHAT)))
         tm.add("update", t0)

@@ -8,8 +8,10 @@ B. ``wall_pressure_kernel`` on single-layer surface particles: P_b from the norm
 C. ``pressure_pass_kernel``: ⟨∇P⟩ and the compact term D_compact of the modified continuity
    equation (§5) in one loop.
 D. ``rates_kernel`` on fluid (and ghost) particles: D_wide, ⟨∇·V⟩ and the final rates
-   dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + g_eff + f,  dρ/dt = −ρ[⟨∇·V⟩ + Δt (D_wide − D_compact)],
-   and, when asked, the particle-shifting displacement of §8 (Xu et al. 2009).
+   dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + g_eff + f,  dρ/dt = −ρ[⟨∇·V⟩ + Δt (D_wide − D_compact)].
+
+(The geometry of the particle shifting of §8 is summed by the neighbour search itself, where
+the pair distances are at hand: `numerics.neighbours.NeighbourSearch.build`.)
 
 Particles are ordered [fluid | solid]; ``nf`` is the number of fluid particles.
 
@@ -384,7 +386,6 @@ def rates_kernel(
     dimt,
     lo,
     hi,
-    nf,
     start,
     nbr,
     dx,
@@ -401,10 +402,8 @@ def rates_kernel(
     dt_filter,
     modified,
     momentum,
-    want_shift,
     dvdt,
     drhodt,
-    shift_geom,
 ):
     """Final rates for particles in [lo, hi) (METHOD §4, §5).
 
@@ -413,12 +412,6 @@ def rates_kernel(
     dV/dt = −⟨∇P⟩/ρ + (μ/ρ)⟨∇²V⟩ + accel_extra (only when ``momentum``; ghosts: False).
     ``inv_rho`` = 1/ρ per particle (one division per particle instead of one per pair);
     ``wf`` = ω_j W'/r per pair (module docstring).
-
-    With ``want_shift``, the same pair loop also stores the geometric part of the particle
-    shifting of §8 (Xu et al. 2009) for the fluid particles (i < nf):
-    shift_geom_i = r̄_i² Σ_j r_ij/r_ij³, r̄_i = Σ_j r_ij / N_i, so that the shift itself,
-    β V_max Δt · shift_geom_i, needs no pair pass of its own (the pairs are frozen for the
-    step, so this equals the shift computed from them after the corrector).
     """
     for i in prange(lo, hi):
         d = len(dimt)  # compile-time dimension (see numerics.dims)
@@ -427,50 +420,27 @@ def rates_kernel(
         for a in range(d):
             div += gradv[i, a, a]
         dwide = 0.0
-        shift_here = want_shift and i < nf
-        if modified or shift_here:
+        if modified:
             # D_wide = B_i : Σ_j ω_j W'_ij/r_ij (G_j − G_i) ⊗ r_ij with G = ⟨∇P⟩/ρ
             gi0 = gradp[i, 0, 0] / rhoi
             gi1 = gradp[i, 0, 1] / rhoi if d > 1 else 0.0
             gi2 = gradp[i, 0, 2] / rhoi if d > 2 else 0.0
             t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
-            rsum = 0.0
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
             for p_ in range(start[i], start[i + 1]):
                 x0 = dx[p_, 0]
-                x1 = dx[p_, 1] if d > 1 else 0.0
-                x2 = dx[p_, 2] if d > 2 else 0.0
-                if shift_here:
-                    # 1/r² as the neighbour search forms it (its own 1/r² slot now holds wl)
-                    r2 = x0 * x0
-                    if d > 1:
-                        r2 += x1 * x1
-                    if d > 2:
-                        r2 += x2 * x2
-                    ir2 = 1.0 / r2 if r2 > 0.0 else 0.0
-                    ir = math.sqrt(ir2)  # 1/r (0 for a coincident pair)
-                    rsum += r2 * ir
-                    c3 = ir2 * ir
-                    s0 += c3 * x0
-                    if d > 1:
-                        s1 += c3 * x1
-                    if d > 2:
-                        s2 += c3 * x2
-                if not modified:
-                    continue
                 j = nbr[p_]
                 c = wf[p_]
                 inv_rj = inv_rho[j]  # 1/ρ_j, precomputed per particle
                 g0 = c * (gradp[j, 0, 0] * inv_rj - gi0)
                 t00 += g0 * x0
                 if d > 1:
+                    x1 = dx[p_, 1]
                     g1 = c * (gradp[j, 0, 1] * inv_rj - gi1)
                     t01 += g0 * x1
                     t10 += g1 * x0
                     t11 += g1 * x1
                 if d > 2:
+                    x2 = dx[p_, 2]
                     g2 = c * (gradp[j, 0, 2] * inv_rj - gi2)
                     t02 += g0 * x2
                     t12 += g1 * x2
@@ -488,15 +458,6 @@ def rates_kernel(
                     + B[i, 2, 1] * t21
                     + B[i, 2, 2] * t22
                 )
-            if shift_here:
-                cnt = start[i + 1] - start[i]
-                rbar = rsum / cnt if cnt > 0 else 0.0
-                rb2 = rbar * rbar
-                shift_geom[i, 0] = rb2 * s0
-                if d > 1:
-                    shift_geom[i, 1] = rb2 * s1
-                if d > 2:
-                    shift_geom[i, 2] = rb2 * s2
         if modified:
             drhodt[i] = -rhoi * (div + dt_filter * (dwide - dcomp[i]))
         else:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from ..io.expressions import compile_expression
 from ..numerics.neighbours import cell_sort_order
@@ -104,10 +105,20 @@ class ParticleSystem:
     def arrays(self) -> dict:
         return {k: getattr(self, k) for k in PARTICLE_ARRAYS}
 
-    def eos(self, lo: int, hi: int) -> None:
-        """P = P0 + c² (ρ − ρ0) (s4)."""
+    def eos(self, lo: int, hi: int, volume: bool = False) -> None:
+        """P = P0 + c² (ρ − ρ0) (s4) for particles [lo, hi); with ``volume`` also ω = m/ρ."""
         pr = self.params
-        self.p[lo:hi] = pr.p0 + pr.c * pr.c * (self.rho[lo:hi] - pr.rho0)
+        _eos_kernel(
+            lo, hi, pr.p0, pr.c * pr.c, pr.rho0, self.rho, self.p, volume, self.mass, self.vol
+        )
+
+
+@njit(cache=True, parallel=True)
+def _eos_kernel(lo, hi, p0, c2, rho0, rho, p, volume, mass, vol):
+    for i in prange(lo, hi):
+        p[i] = p0 + c2 * (rho[i] - rho0)
+        if volume:
+            vol[i] = mass[i] / rho[i]
 
 
 def _params_from_case(r: dict) -> Params:
