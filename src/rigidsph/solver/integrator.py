@@ -22,6 +22,7 @@ from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
 from ..physics.shapes import rotate, to_body
 from . import kernels as K
+from .scans import max_norm
 from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
@@ -84,23 +85,6 @@ def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
             if box[a] > 0.0:
                 xa -= box[a] * np.floor(xa / box[a])
             x[i, a] = xa
-
-
-@njit(cache=True, parallel=True)
-def _max_speed(v, n):
-    """max_i |v_i| over the first n rows (0 when n = 0), a parallel reduction by blocks."""
-    d = v.shape[1]
-    nblk = (n + 4095) // 4096
-    part = np.zeros(nblk)
-    for b in prange(nblk):
-        m = 0.0
-        for i in range(b * 4096, min(n, (b + 1) * 4096)):
-            s2 = v[i, 0] * v[i, 0]
-            for a in range(1, d):
-                s2 += v[i, a] * v[i, a]
-            m = max(m, s2)
-        part[b] = m
-    return np.sqrt(part.max()) if nblk > 0 else 0.0
 
 
 class PhaseTimer:
@@ -460,7 +444,7 @@ class Stepper:
                 sol.angle[k] = st0["angle"][k] + dt * sol.omega[k]
         t0 = tm.add("update", t0)
         if shifting:
-            vmax = _max_speed(s.v, nf)
+            vmax = max_norm(s.v, nf)
             coef = pr.beta * vmax * dt
             if coef > 0.0:
                 _apply_shift(

@@ -25,6 +25,7 @@ from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
 from ..physics import bodies as bd
 from ..physics.shapes import Disk, to_body
 from .integrator import PAIR_VISITS_PER_STEP, Stepper
+from .scans import max_norm, scan_fluid
 from .system import PARTICLE_ARRAYS, ParticleSystem, build_system
 from .timestep import stable_dt
 
@@ -171,10 +172,10 @@ class Simulation:
         pr = s.params
         if pr.dt_fixed > 0:
             return pr.dt_fixed
-        vmax = float(np.sqrt((s.v**2).sum(axis=1).max())) if s.n else 0.0
+        vmax = max_norm(s.v, s.n)
         dt = stable_dt(pr.dx, pr.c, vmax, pr.nu, pr.cfl)
         # force criterion 0.25 √(h/|a|) for the fluid (Monaghan)
-        amax = float(np.sqrt((self.stepper.dv[1][: s.nf] ** 2).sum(axis=1).max())) if s.nf else 0
+        amax = max_norm(self.stepper.dv[1], s.nf)
         if amax > 0:
             dt = min(dt, 0.25 * math.sqrt(pr.h / amax))
         return dt
@@ -185,30 +186,22 @@ class Simulation:
         s = self.system
         pr = s.params
         nf = s.nf
-        bad = ~np.isfinite(s.v[:nf]).all(axis=1) | ~np.isfinite(s.rho[:nf])
-        bad |= ~np.isfinite(s.x[:nf]).all(axis=1)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise SimulationError(self._where("non-finite velocity or density", i))
-        dev = np.abs(s.rho[:nf] / pr.rho0 - 1.0)
-        i = int(np.argmax(dev))
-        if dev[i] > DENSITY_BAND:
+        bad, i, dev, axis, out = scan_fluid(
+            nf, s.v, s.rho, s.x, pr.rho0, pr.lower, pr.upper, 0.5 * pr.h, pr.box <= 0
+        )
+        if bad >= 0:
+            raise SimulationError(self._where("non-finite velocity or density", int(bad)))
+        if i >= 0 and dev > DENSITY_BAND:
             raise SimulationError(
                 self._where(
-                    f"density {s.rho[i]:.6g} kg/m³ is {100 * dev[i]:.0f} % away from ρ0 = "
+                    f"density {s.rho[i]:.6g} kg/m³ is {100 * dev:.0f} % away from ρ0 = "
                     f"{pr.rho0:g} (band ±{100 * DENSITY_BAND:.0f} %): the sound speed is too low "
                     "for the flow or the time step too large",
-                    i,
+                    int(i),
                 )
             )
-        tol = 0.5 * pr.h
-        for a in range(pr.dim):
-            if pr.box[a] > 0:
-                continue
-            out = (s.x[:nf, a] < pr.lower[a] - tol) | (s.x[:nf, a] > pr.upper[a] + tol)
-            if out.any():
-                i = int(np.argmax(out))
-                raise SimulationError(self._where("a fluid particle left the domain", i))
+        if axis >= 0:
+            raise SimulationError(self._where("a fluid particle left the domain", int(out)))
         sol = s.solids
         for k in sol.body_indices():
             state = np.concatenate([sol.center[k], sol.velocity[k], [sol.angle[k], sol.omega[k]]])

@@ -1,0 +1,87 @@
+"""Parallel reductions over the particles, run once or twice per step.
+
+The time step (METHOD §8: the largest speed and acceleration), the particle shifting (the
+largest speed) and the run's health checks each need one scan of the particle arrays. As
+NumPy expressions they were serial and made temporaries (≈ 10 % of a step at 120k
+particles); these kernels scan in parallel blocks and return what NumPy's ``max`` and
+``argmax`` would: the same values, and the first index where several particles tie.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+SCAN_BLOCK = 4096  # particles per parallel work item
+
+
+@njit(cache=True, parallel=True)
+def max_norm(v, n):
+    """max_i |v_i| over the first n rows of v (0 when n = 0)."""
+    d = v.shape[1]
+    nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
+    part = np.zeros(nblk)
+    for b in prange(nblk):
+        m = 0.0
+        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+            s2 = v[i, 0] * v[i, 0]
+            for a in range(1, d):
+                s2 += v[i, a] * v[i, a]
+            m = max(m, s2)
+        part[b] = m
+    return np.sqrt(part.max()) if nblk > 0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def scan_fluid(n, v, rho, x, rho0, lower, upper, tol, walled):
+    """One pass over the first n (fluid) particles for the run checks. Returns
+
+    * the first particle with a non-finite velocity, density or position (−1: none);
+    * the first particle of largest |ρ/ρ0 − 1|, and that deviation;
+    * the first axis (−1: none) along which a particle lies outside [lower − tol,
+      upper + tol], among the axes with ``walled[a]`` (not periodic), and the first such
+      particle along it.
+    """
+    d = x.shape[1]
+    nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
+    bad = np.full(nblk, -1, np.int64)
+    dev_i = np.full(nblk, -1, np.int64)
+    dev_v = np.full(nblk, -1.0)
+    esc = np.full((nblk, d), -1, np.int64)
+    for b in prange(nblk):
+        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+            ok = np.isfinite(rho[i])
+            for a in range(d):
+                ok = ok and np.isfinite(v[i, a]) and np.isfinite(x[i, a])
+            if not ok:
+                if bad[b] < 0:
+                    bad[b] = i
+                continue
+            dv = abs(rho[i] / rho0 - 1.0)
+            if dv > dev_v[b]:
+                dev_v[b] = dv
+                dev_i[b] = i
+            for a in range(d):
+                if walled[a] and esc[b, a] < 0:
+                    if x[i, a] < lower[a] - tol or x[i, a] > upper[a] + tol:
+                        esc[b, a] = i
+    first_bad = -1
+    best_i = -1
+    best_v = -1.0
+    for b in range(nblk):  # blocks in order: the first index wins ties, as in argmax
+        if first_bad < 0 and bad[b] >= 0:
+            first_bad = bad[b]
+        if dev_v[b] > best_v:
+            best_v = dev_v[b]
+            best_i = dev_i[b]
+    axis = -1
+    first_out = -1
+    for a in range(d):
+        for b in range(nblk):
+            if esc[b, a] >= 0:
+                first_out = esc[b, a]
+                break
+        if first_out >= 0:
+            axis = a
+            break
+    return first_bad, best_i, best_v, axis, first_out

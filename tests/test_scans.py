@@ -1,0 +1,81 @@
+"""The parallel scans of solver/scans.py return exactly what the NumPy expressions they
+replace return: the same maxima and the first index on ties, across block boundaries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rigidsph.solver.scans import SCAN_BLOCK, max_norm, scan_fluid
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("n", [0, 1, 5, SCAN_BLOCK, 3 * SCAN_BLOCK + 17])
+def test_max_norm_is_numpys(dim, n):
+    rng = np.random.default_rng([3, dim, n])
+    v = rng.normal(size=(n + 5, dim))  # rows beyond n must be ignored
+    v[n:] = 1e3
+    ref = float(np.sqrt((v[:n] ** 2).sum(axis=1).max())) if n else 0.0
+    assert max_norm(v, n) == ref
+
+
+def fluid(n, dim, seed):
+    rng = np.random.default_rng([5, dim, seed])
+    x = rng.uniform(0.0, 1.0, (n, dim))
+    v = rng.normal(size=(n, dim))
+    rho = 1000.0 * (1.0 + 0.01 * rng.normal(size=n))
+    return x, v, rho
+
+
+def reference(n, v, rho, x, rho0, lower, upper, tol, walled):
+    """The NumPy checks that `Simulation.check` made before the scan kernel."""
+    bad = ~np.isfinite(v[:n]).all(axis=1) | ~np.isfinite(rho[:n]) | ~np.isfinite(x[:n]).all(1)
+    first_bad = int(np.argmax(bad)) if bad.any() else -1
+    dev = np.abs(rho[:n] / rho0 - 1.0)
+    i = int(np.argmax(dev))
+    axis, first = -1, -1
+    for a in range(x.shape[1]):
+        if not walled[a]:
+            continue
+        out = (x[:n, a] < lower[a] - tol) | (x[:n, a] > upper[a] + tol)
+        if out.any():
+            axis, first = a, int(np.argmax(out))
+            break
+    return first_bad, i, dev[i], axis, first
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_scan_fluid_matches_the_numpy_checks(dim):
+    n = 3 * SCAN_BLOCK + 100
+    lower, upper, tol = np.zeros(dim), np.ones(dim), 0.01
+    walled = np.array([True] * dim)
+    walled[0] = False  # a periodic axis: leaving it is not an escape
+
+    def both(x, v, rho):
+        got = scan_fluid(n, v, rho, x, 1000.0, lower, upper, tol, walled)
+        ref = reference(n, v, rho, x, 1000.0, lower, upper, tol, walled)
+        if ref[0] >= 0:  # a non-finite state stops the run: only its first index matters
+            assert got[0] == ref[0]
+        else:
+            assert tuple(got) == ref
+        return got
+
+    x, v, rho = fluid(n, dim, 0)
+    assert both(x, v, rho)[0] == -1 and both(x, v, rho)[3] == -1  # a healthy state
+    # the largest deviation tied in two blocks: the first one is reported
+    rho[SCAN_BLOCK + 7] = rho[2 * SCAN_BLOCK + 9] = 1400.0
+    assert both(x, v, rho)[1] == SCAN_BLOCK + 7
+    # escapes along the periodic axis are ignored; the first walled axis with one wins
+    x[10, 0] = 5.0
+    x[2 * SCAN_BLOCK + 3, dim - 1] = -0.5
+    x[SCAN_BLOCK + 1, dim - 1] = 1.5
+    assert both(x, v, rho)[3:] == (dim - 1, SCAN_BLOCK + 1)
+    x[3 * SCAN_BLOCK + 50, 1] = 2.0  # in 3-D axis 1 comes first; in 2-D it is axis dim − 1
+    expect = (1, 3 * SCAN_BLOCK + 50) if dim == 3 else (1, SCAN_BLOCK + 1)
+    assert both(x, v, rho)[3:] == expect
+    # non-finite values anywhere (velocity, density, position), first one reported
+    v[2 * SCAN_BLOCK + 1, 1] = np.nan
+    rho[3 * SCAN_BLOCK + 2] = np.inf
+    assert both(x, v, rho)[0] == 2 * SCAN_BLOCK + 1
+    x[5, dim - 1] = -np.inf
+    assert both(x, v, rho)[0] == 5
