@@ -152,6 +152,7 @@ def test_cli_run_writes_all_outputs(reference):
     # run.json
     info = json.loads((out / "run.json").read_text(encoding="utf-8"))
     assert info["particle_steps_per_second"] > 0
+    assert info["status"] == "finished" and "error" not in info
     assert info["steps"] > 0 and info["time"] == pytest.approx(0.004, rel=1e-12)
     assert info["threads"] == 1
     assert info["case"]["bodies"][0]["name"] == "disk"
@@ -244,11 +245,18 @@ def test_interrupted_and_resumed_run_is_byte_identical(reference, settle_toml, t
         run_case(case, out, threads=1, quiet=True, stop_after_steps=23)
     _, meta = load_checkpoint(out / "checkpoint.h5")
     assert meta["step"] == 23 and 0 < meta["t"] < 0.004
+
+    def status():
+        return json.loads((out / "run.json").read_text(encoding="utf-8"))["status"]
+
+    assert status() == "interrupted"
     # interrupted twice: a resumed run can itself be interrupted and resumed
     with pytest.raises(Interrupted):
         resume_run(out, threads=1, quiet=True, stop_after_steps=19)
     assert load_checkpoint(out / "checkpoint.h5")[1]["step"] == 42
+    assert status() == "interrupted"
     resume_run(out, threads=1, quiet=True)
+    assert status() == "finished"
     _assert_same_outputs(reference, out)
 
 
@@ -374,7 +382,8 @@ def test_real_blowup_is_diagnosed_and_last_checkpoint_is_good(tmp_path, monkeypa
     # bodies.csv ends at the last output before the failure; run.json exists
     h = read_bodies_csv(out / "bodies.csv")["disk"]
     assert h["time"][-1] <= t_fail
-    assert (out / "run.json").exists()
+    info = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    assert info["status"] == "failed" and info["error"] == f"SimulationError: {msg}"
     monkeypatch.undo()
     resume_run(out, threads=1, quiet=True)
     assert load_checkpoint(out / "checkpoint.h5")[1]["t"] == pytest.approx(0.006, rel=1e-12)

@@ -176,6 +176,14 @@ def _contact_eps(info: dict) -> float:
     return dist if dist > 0 else float(con["range"]) * info["case"]["resolution"]["dx"]
 
 
+def _status(info: dict) -> str:
+    """finished | interrupted | failed (runs from before run.json had "status": a run that
+    ended short of its end time failed)."""
+    if "status" in info:
+        return info["status"]
+    return "failed" if info["time"] < info["case"]["time"]["end"] - 1e-9 else "finished"
+
+
 def _resumed_note(info: dict) -> str:
     """Contact settings changed on resume (``rigidsph resume --set contact.…``)."""
     notes = [
@@ -219,12 +227,15 @@ def report_a(lines: list[str]) -> None:
         dx = info["case"]["resolution"]["dx"]
         bnd = info["case"]["numerics"]["boundary"]
         method = bnd
-        if info["time"] < info["case"]["time"]["end"] - 1e-9:
+        status = _status(info)
+        if status == "failed":
             gap = (d["y"][-1] - 0.00125) / dx  # disk to the bottom wall, in δ
             method += (
                 f" (stopped unstable at t = {info['time']:.3f} s, the disk {gap:.1f} δ above "
                 "the bottom wall)"
             )
+        elif status == "interrupted":
+            method += f" (in progress: interrupted at t = {info['time']:.3f} s, to be resumed)"
         v235 = float(np.interp(0.235, t, vy))
         # terminal window: 0.3-0.6 s while the disk is more than a diameter above the bottom
         # (the fast ghost runs reach the wall before 0.6 s)
@@ -424,51 +435,87 @@ def report_b(lines: list[str]) -> None:
         lines.append("")
 
 
+def _gap_to(d: dict, info: dict, name: str) -> np.ndarray:
+    """Surface gap (m) between the disk and the fixed disk-shaped body ``name`` over time
+    (centre distance minus both radii; the obstacle is a half-disk on the wall)."""
+    b = next(b for b in info["case"]["bodies"] if b["name"] == name)
+    disk = next(b for b in info["case"]["bodies"] if b["name"] == "disk")
+    cx, cy = b["center"]
+    return np.hypot(d["x"] - cx, d["y"] - cy) - b["radius"] - disk["radius"]
+
+
 def report_c(lines: list[str]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    for out in sorted(RUNS.glob("C_*")):
-        if not (out / "run.json").exists():
-            continue
+    runs = sorted(
+        [p for p in RUNS.glob("C_*") if (p / "run.json").exists()],
+        key=lambda p: int(p.name.split("_")[1]),
+    )
+    if not runs:
+        return
+    lines += [
+        "### Case C — disk settling past an obstacle",
+        "",
+        "Parameters: METHOD §9 C (`cases/obstacle.toml`: case A's channel, fluid and disk; a "
+        "fixed half-disk of radius 0.01 m on the left wall centred at (0, 0.02); the disk "
+        "released from (0.01, 0.04); contact range fixed at 0.75 mm). The paper gives this "
+        "case as plots of the disk's velocities without numbers, so it is compared here "
+        "between resolutions: D/δ = 10 → 15 → 25 (the paper's δ = 1e-4 m).",
+        "",
+        "| run | δ (m) | D/δ | particles | reached | peak settling speed (m/s) at t (s) | "
+        "first within ε of the obstacle (s) | closest to the obstacle (δ) | largest |v_x| "
+        "(m/s) at t (s) | largest |ω| (rad/s) at t (s) | v_y at 0.6 s (m/s) | wall time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    fig, axs = plt.subplots(3, 1, figsize=(6.5, 7), sharex=True)
+    for out in runs:
         hist, info = _load(out)
         d = hist["disk"]
-        fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
-        for ax, key, lab in zip(
-            axs, ("vy", "vx", "omega"), ("v_y (m/s)", "v_x (m/s)", "ω (rad/s)"), strict=True
-        ):
-            ax.plot(d["time"], d[key])
-            ax.set_ylabel(lab)
-            ax.grid(alpha=0.3)
-        axs[-1].set_xlabel("t (s)")
-        fig.tight_layout()
-        fig.savefig(DOCS / "paper_C_velocity.png", dpi=130)
-        plt.close(fig)
-        k = int(np.argmax(np.abs(d["vx"])))
-        lines += [
-            f"### Case C — disk past an obstacle (`{out.relative_to(ROOT)}`)",
-            "",
-            f"δ = {info['case']['resolution']['dx']:.4g} m, {info['particles']} particles, "
-            f"wall time {info['wall_time_s'] / 60:.1f} min. Largest |v_x| = "
-            f"{abs(d['vx'][k]):.4f} m/s at t = {d['time'][k]:.3f} s; largest |ω| = "
-            f"{np.abs(d['omega']).max():.2f} rad/s.",
-            "",
-            "![case C](validation/paper_C_velocity.png)",
-        ]
-        if (
+        t = d["time"]
+        dx = info["case"]["resolution"]["dx"]
+        gap = _gap_to(d, info, "obstacle")
+        eps = _contact_eps(info)
+        near = np.nonzero(gap < eps)[0]
+        kv = int(np.argmin(d["vy"]))
+        kx = int(np.argmax(np.abs(d["vx"])))
+        kw = int(np.argmax(np.abs(d["omega"])))
+        v06 = float(np.interp(0.6, t, d["vy"])) if t[-1] >= 0.6 else float("nan")
+        status = _status(info)
+        reached = f"{info['time']:.3f} s" + ("" if status == "finished" else f" ({status})")
+        lines.append(
+            f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {info['particles']} | "
+            f"{reached} | {-d['vy'][kv]:.4f} at {t[kv]:.3f} | "
+            f"{_num(float(t[near[0]]) if near.size else float('nan'), '.3f')} | "
+            f"{gap.min() / dx:.1f} | {abs(d['vx'][kx]):.4f} at {t[kx]:.3f} | "
+            f"{abs(d['omega'][kw]):.2f} at {t[kw]:.3f} | {_num(v06, '.4f')} | "
+            f"{info['wall_time_s'] / 60:.1f} min |"
+        )
+        lab = f"δ = 1/{1 / dx:.0f} m (D/δ = {0.0025 / dx:.0f})"
+        for ax, key in zip(axs, ("vy", "vx", "omega"), strict=True):
+            ax.plot(t, d[key], label=lab)
+        if t[-1] >= 0.34:
             _pressure_plot(
                 out,
                 0.34,
-                DOCS / "paper_C_pressure_34.png",
-                "case C",
-                info["case"]["resolution"]["dx"],
+                DOCS / f"paper_C_pressure_34_{1 / dx:.0f}.png",
+                f"case C, δ = 1/{1 / dx:.0f} m",
+                dx,
             )
-            is not None
-        ):
-            lines.append("![case C pressure](validation/paper_C_pressure_34.png)")
-        lines.append("")
+    for ax, lab in zip(axs, ("v_y (m/s)", "v_x (m/s)", "ω (rad/s)"), strict=True):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    axs[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(DOCS / "paper_C_velocity.png", dpi=130)
+    plt.close(fig)
+    lines += ["", "![case C](validation/paper_C_velocity.png)", ""]
+    for png in sorted(DOCS.glob("paper_C_pressure_34_*.png")):
+        lines.append(f"![case C pressure](validation/{png.name})")
+    lines.append("")
 
 
 def main(argv=None) -> int:

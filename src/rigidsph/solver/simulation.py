@@ -143,6 +143,7 @@ class Simulation:
 
     def __init__(self, resolved: dict, out_dir: Path | None = None):
         self.case = resolved
+        self.status, self.error = "not started", None  # run.json "status", "error"
         self.system = build_system(resolved)
         self.stepper = Stepper(self.system, _make_contact(self.system))
         self.t = 0.0
@@ -390,6 +391,7 @@ class Simulation:
         steps_here = 0
         t_wall0 = time.perf_counter()
         last_bar = t_wall0
+        self.status, self.error = "failed", None  # until the loop ends or is interrupted
         try:
             if resume_meta is None:
                 self._outputs(csv, snaps, eps_t, force_row=True)
@@ -427,9 +429,15 @@ class Simulation:
                 if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
                     csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
+                    self.status = "interrupted"
                     raise Interrupted
             csv.flush()
             save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
+            self.status = "finished"
+        except BaseException as exc:
+            if self.status == "failed":
+                self.error = f"{type(exc).__name__}: {exc}"
+            raise
         finally:
             if bar is not None:
                 bar.n = self.t
@@ -483,8 +491,12 @@ class Simulation:
             },
             "threads": numba.get_num_threads(),
             "session_wall_time_s": session_wall,
+            # finished | interrupted (checkpointed; `rigidsph resume` continues) | failed
+            "status": self.status,
             **self.summary(),
         }
+        if self.error is not None:
+            info["error"] = self.error
         if self.resumed_with:
             info["resumed_with"] = self.resumed_with
         write_run_json(self.out_dir / "run.json", info)
