@@ -11,7 +11,14 @@ Builds case A (as benchmarks/step.py), runs two steps, then times, each as the b
 * the correction tensors alone (B only, and B with B̂, `numerics.consistent.correction_kernel`)
   and a bare loop over the pairs that forms only B's three moment sums, i.e. the floor that
   reading the pairs and summing sets;
-* the pair-weight conversion (`solver.kernels.pair_weights_kernel`), on copies.
+* the pair-weight conversion (`solver.kernels.pair_weights_kernel`), on copies;
+* the per-step work outside the stepper: the run checks (``Simulation.check``), the time
+  step (``Simulation.dt``) and the re-sort by cell (``ParticleSystem.resort``, every
+  ``numerics.resort_interval`` steps).
+
+With ``--only loop`` just the last group is timed: it calls nothing but the public
+Simulation API, so it also runs against an older checkout
+(``PYTHONPATH=/path/to/old/src python benchmarks/profile_step.py --only loop``).
 
 These are the committed kernels called one by one, so that docs/performance.md can say
 what a phase is made of; a change is measured with benchmarks/step.py.
@@ -42,6 +49,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dx", type=float, default=1e-4)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--only", choices=["loop"], help="time only the per-step work outside the stepper"
+    )
     a = ap.parse_args(argv)
     os.environ["NUMBA_NUM_THREADS"] = str(a.threads)
     import numpy as np
@@ -73,6 +83,16 @@ def main(argv=None) -> int:
     sim = Simulation(case.resolved, None)
     sim.advance(1e9, max_steps=2)
     s, se = sim.system, sim.stepper.search
+    loop = {
+        "run checks (Simulation.check)": best(sim.check, a.repeats),
+        "time step (Simulation.dt)": best(sim.dt, a.repeats),
+        f"re-sort by cell (every {s.params.resort_interval} steps)": best(s.resort, a.repeats),
+    }
+    if a.only == "loop":
+        print(f"case A, dx = {a.dx:g}: {s.n} particles, {a.threads} thread(s), best of {a.repeats}")
+        for k, v in loop.items():
+            print(f"  {k:48s} {1e3 * v:7.2f} ms")
+        return 0
     x = np.ascontiguousarray(s.x)
     n, d = x.shape
     geom = np.empty_like(x)
@@ -147,6 +167,8 @@ def main(argv=None) -> int:
     )
     for k, v in ms.items():
         print(f"  {k:48s} {1e3 * v:7.2f} ms   {1e9 * v / npairs:6.2f} ns/pair")
+    for k, v in loop.items():
+        print(f"  {k:48s} {1e3 * v:7.2f} ms")
     return 0
 
 

@@ -602,11 +602,23 @@ def main(argv=None) -> int:
         "run held the other; then `python validation/paper_cases.py run B --mu 0.005 --end 1.2 "
         "--threads 1` → `runs/paper/B_5000_mu0.005` (D/δ = 10), partly beside a CI run.",
         "",
-        "**Not run (compute):** case A at δ = 1/15000 m (≈ 270 000 particles, 1.4e10 "
-        "particle-steps: ≈ 4 h on both cores at 9e5 particle-steps/s); the command is `python "
-        "validation/paper_cases.py run A --dx 6.666666666666667e-5 --threads 2`. Case B is at "
-        "D/δ = 16, not the paper's 25 (δ = 8e-5 m: ≈ 190 000 particles, ≈ 2.6 h here); case C "
-        "only at D/δ = 10.",
+        "Session 4 (after the pair-weight and scan optimisations of docs/performance.md: "
+        "bitwise identical results, and 4.3e-13 after the shifting change):",
+        "",
+        "* `python validation/paper_cases.py run C --threads 1`, then `python "
+        "validation/paper_cases.py run C --dx 1.6666666666666666e-4 --threads 1` and `python "
+        "validation/paper_cases.py run C --dx 1e-4 --threads 1` → `runs/paper/C_4000`, "
+        "`runs/paper/C_6000`, `runs/paper/C_10000`: case C with the contact range fixed at "
+        "0.75 mm, each on one core while case A at δ = 1/15000 m held the other (the session-2 "
+        "run at D/δ = 10, with the contact law of before session 3, is kept in "
+        "runs/old/C_4000_oldcontact).",
+        "* `python validation/paper_cases.py run A --dx 6.666666666666667e-05 --threads 1` → "
+        "`runs/paper/A_15000` (271 362 particles, ≈ 48 000 steps to 0.8 s, ≈ 1.3e10 "
+        "particle-steps: ≈ 4 h on one core), **in progress**: interrupted at the end of the "
+        "session (checkpoint written) and continued by the same command in the next.",
+        "",
+        "**Not run (compute):** case B is at D/δ = 16, not the paper's 25 (δ = 8e-5 m: "
+        "≈ 190 000 particles, ≈ 2 h on one core).",
         "",
     ]
     report_a(lines)

@@ -37,9 +37,10 @@ EXIT_RUNTIME = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 BYTES_PER_PARTICLE = 2048
-# measured at 121k particles: 6.1e5 particle-steps/s on one thread, 8.9e5 on two (4.45e5 per
-# thread; docs/performance.md): the per-thread figure of the 2-thread run, rounded down
-PARTICLE_STEPS_PER_THREAD = 4.4e5
+# measured at 121k particles (docs/performance.md, session 4): 9.2e5 particle-steps/s on one
+# thread and 1.30e6 on two at rest, 1.07e6 on two in a slow minute of the shared host
+# (5.35e5 per thread): the per-thread figure of that 2-thread run, rounded down
+PARTICLE_STEPS_PER_THREAD = 5.3e5
 
 
 class UsageError(Exception):
