@@ -153,6 +153,13 @@ def test_cli_run_writes_all_outputs(reference):
     info = json.loads((out / "run.json").read_text(encoding="utf-8"))
     assert info["particle_steps_per_second"] > 0
     assert info["status"] == "finished" and "error" not in info
+    # the phases are disjoint parts of the timed loop, whose wall time is the throughput's
+    ph = info["phase_seconds"]
+    assert {"neighbours", "correction_velocity", "pressure_pass", "checks", "output"} <= set(ph)
+    assert 0 < sum(ph.values()) <= info["wall_time_s"]
+    assert info["particle_steps_per_second"] == pytest.approx(
+        info["particles"] * info["steps"] / info["wall_time_s"], rel=1e-9
+    )
     assert info["steps"] > 0 and info["time"] == pytest.approx(0.004, rel=1e-12)
     assert info["threads"] == 1
     assert info["case"]["bodies"][0]["name"] == "disk"

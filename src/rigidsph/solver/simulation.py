@@ -395,13 +395,18 @@ class Simulation:
         try:
             if resume_meta is None:
                 self._outputs(csv, snaps, eps_t, force_row=True)
+            timer = self.stepper.timer
             while self.t < self.t_end - 1e-12 * self.t_end:
+                # the whole iteration counts in wall_time (run.json throughput): time step,
+                # re-sort, step, checks, outputs and checkpoints
+                w0 = time.perf_counter()
                 dt = min(self.dt(), self.t_end - self.t)
                 if dt <= 0 or not math.isfinite(dt):
                     raise SimulationError(f"time step became {dt} at t = {self.t}")
+                t0 = timer.add("checks", w0)
                 if (self.step_count % self.system.params.resort_interval) == 0:
                     self.system.resort()
-                w0 = time.perf_counter()
+                    timer.add("resort", t0)
                 self.stepper.step(dt, self.t)
                 self.t += dt
                 self.step_count += 1
@@ -409,15 +414,15 @@ class Simulation:
                 self.particle_steps += n
                 self.dt_min = min(self.dt_min, dt)
                 self.dt_max = max(self.dt_max, dt)
-                self.check()
                 t0 = time.perf_counter()
-                self.wall_time += t0 - w0
+                self.check()
+                t0 = timer.add("checks", t0)
                 self._outputs(csv, snaps, eps_t)
                 if self.t >= self.next_ckpt - eps_t:
                     self.next_ckpt += self.ckpt_interval
                     csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
-                self.stepper.timer.add("output", t0)
+                self.wall_time += timer.add("output", t0) - w0
                 if bar is not None and (time.perf_counter() - last_bar > 0.5):
                     last_bar = time.perf_counter()
                     bar.n = self.t
