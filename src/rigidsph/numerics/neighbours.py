@@ -170,9 +170,9 @@ def _gather_sorted(x, order, box, xs):
 
 
 @njit(cache=True, inline="always")
-def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p):
+def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc):
     """Write pair p: neighbour j, r_ij = (d0, d1, d2), W'/r and 1/r² (0 when coincident);
-    return r_ij and 1/r_ij³ (0 when coincident) for the shifting geometry."""
+    return the row's shifting sums ``acc`` = (Σ r, Σ r_ij/r³) with this pair added."""
     nbr[p] = j
     dxp[p, 0] = d0
     if d > 1:
@@ -183,13 +183,21 @@ def _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p):
     fwp[p] = pair_fw(r, inv_h, c20)
     ir2 = 1.0 / r2 if r2 > 0.0 else 0.0
     ir2p[p] = ir2
-    return r, ir2 * (r * ir2)
+    ir3 = ir2 * (r * ir2)  # 1/r³ (0 when coincident)
+    rsum, g0, g1, g2 = acc
+    g0 += ir3 * d0
+    if d > 1:
+        g1 += ir3 * d1
+    if d > 2:
+        g2 += ir3 * d2
+    return rsum + r, g0, g1, g2
 
 
 @njit(cache=True, inline="always")
-def _store_geom(geom, i, d, cnt, rsum, s0, s1, s2):
+def _store_geom(geom, i, d, cnt, acc):
     """Shifting geometry of row i (Xu et al. 2009, METHOD §8): r̄_i² Σ_j r_ij/r_ij³ with
-    r̄_i = Σ_j r_ij / N_i the mean neighbour distance."""
+    r̄_i = Σ_j r_ij / N_i the mean neighbour distance, from the sums ``acc`` of `_store_pair`."""
+    rsum, s0, s1, s2 = acc
     rbar = rsum / cnt if cnt > 0 else 0.0
     rb2 = rbar * rbar
     geom[i, 0] = rb2 * s0
@@ -260,10 +268,7 @@ def _pair_pass(
             xi2 -= box[2] * np.floor(xi2 / box[2])
         cnt = 0
         p = start[i] if fill_mode else 0
-        rsum = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
+        acc = (0.0, 0.0, 0.0, 0.0)
         for o2 in range(a2, b2):
             k2, s2 = _wrap(c2 + o2, n2, box[2])
             if k2 < 0:
@@ -303,16 +308,11 @@ def _pair_pass(
                             j = order[q]
                             if j != i:
                                 if fill_mode:
-                                    r, ir3 = _store_pair(
-                                        p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p
-                                    )
+                                    acc = _store_pair(
+                                        p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p,
+                                        acc,
+                                    )  # fmt: skip
                                     p += 1
-                                    rsum += r
-                                    g0 += ir3 * d0
-                                    if d > 1:
-                                        g1 += ir3 * d1
-                                    if d > 2:
-                                        g2 += ir3 * d2
                                 else:
                                     if cnt < width:
                                         buf[i, cnt] = j
@@ -320,7 +320,7 @@ def _pair_pass(
         if not fill_mode:
             start[i + 1] = cnt
         elif want_geom:
-            _store_geom(geom, i, d, p - start[i], rsum, g0, g1, g2)
+            _store_geom(geom, i, d, p - start[i], acc)
 
 
 @njit(cache=True, parallel=True)
@@ -343,10 +343,7 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
         xi0 = x[i, 0]
         xi1 = x[i, 1] if d > 1 else 0.0
         xi2 = x[i, 2] if d > 2 else 0.0
-        rsum = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
+        acc = (0.0, 0.0, 0.0, 0.0)
         for k in range(cnt):
             j = buf[i, k]
             d0 = xi0 - x[j, 0]
@@ -365,15 +362,9 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
                 if box[2] > 0.0:
                     d2 -= box[2] * np.round(d2 / box[2])
                 r2 += d2 * d2
-            r, ir3 = _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p)
-            rsum += r
-            g0 += ir3 * d0
-            if d > 1:
-                g1 += ir3 * d1
-            if d > 2:
-                g2 += ir3 * d2
+            acc = _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
         if want_geom:
-            _store_geom(geom, i, d, cnt, rsum, g0, g1, g2)
+            _store_geom(geom, i, d, cnt, acc)
 
 
 class NeighbourSearch:
