@@ -466,7 +466,7 @@ def report_c(lines: list[str]) -> None:
         "between resolutions: D/δ = 10 → 15 → 25 (the paper's δ = 1e-4 m).",
         "",
         "| run | δ (m) | D/δ | particles | reached | peak settling speed (m/s) at t (s) | "
-        "first within ε of the obstacle (s) | closest to the obstacle (δ) | largest |v_x| "
+        "first within ε of the obstacle (s) | closest gap to the obstacle | largest |v_x| "
         "(m/s) at t (s) | largest |ω| (rad/s) at t (s) | v_y at 0.6 s (m/s) | wall time |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -489,7 +489,8 @@ def report_c(lines: list[str]) -> None:
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {info['particles']} | "
             f"{reached} | {-d['vy'][kv]:.4f} at {t[kv]:.3f} | "
             f"{_num(float(t[near[0]]) if near.size else float('nan'), '.3f')} | "
-            f"{gap.min() / dx:.1f} | {abs(d['vx'][kx]):.4f} at {t[kx]:.3f} | "
+            f"{1e3 * gap.min():.2f} mm ({gap.min() / dx:.1f} δ) | "
+            f"{abs(d['vx'][kx]):.4f} at {t[kx]:.3f} | "
             f"{abs(d['omega'][kw]):.2f} at {t[kw]:.3f} | {_num(v06, '.4f')} | "
             f"{info['wall_time_s'] / 60:.1f} min |"
         )
