@@ -267,6 +267,26 @@ def test_interrupted_and_resumed_run_is_byte_identical(reference, settle_toml, t
     _assert_same_outputs(reference, out)
 
 
+def test_sigterm_checkpoints_like_ctrl_c(reference, settle_toml, tmp_path, monkeypatch):
+    """SIGTERM (a batch scheduler's time limit) ends the run after the current step with a
+    checkpoint and status "interrupted", as Ctrl-C does; the resumed run is the reference."""
+    import os
+    import signal
+
+    out = tmp_path / "term"
+    before = signal.getsignal(signal.SIGTERM)
+    _inject_after_step(monkeypatch, 15, lambda system: os.kill(os.getpid(), signal.SIGTERM))
+    with pytest.raises(Interrupted):
+        run_case(Case.from_toml(settle_toml), out, threads=1, quiet=True)
+    assert load_checkpoint(out / "checkpoint.h5")[1]["step"] == 15
+    info = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    assert info["status"] == "interrupted" and info["steps"] == 15
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+    monkeypatch.undo()
+    resume_run(out, threads=1, quiet=True)
+    _assert_same_outputs(reference, out)
+
+
 def test_resume_may_change_contact_only_where_it_acts_nowhere(reference, settle_toml, tmp_path):
     """The settling disk is 1 mm (4 dx) from the side walls: resuming with a contact range of
     0.9 mm changes nothing (byte-identical outputs, the change recorded in run.json); a range

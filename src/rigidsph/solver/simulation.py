@@ -377,13 +377,17 @@ class Simulation:
                 bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s sim "
                 "[{elapsed}<{remaining}{postfix}]",
             )
-        old = signal.getsignal(signal.SIGINT)
+        # Ctrl-C (SIGINT) and SIGTERM (what batch schedulers send at a job's time limit) end
+        # the run after the current step with a checkpoint (status "interrupted")
+        stop_signals = (signal.SIGINT, signal.SIGTERM)
+        old = {sg: signal.getsignal(sg) for sg in stop_signals}
 
-        def on_sigint(signum, frame):
+        def on_stop_signal(signum, frame):
             self._stop = True
 
         try:
-            signal.signal(signal.SIGINT, on_sigint)
+            for sg in stop_signals:
+                signal.signal(sg, on_stop_signal)
         except ValueError:  # not in the main thread
             old = None
         n = self.system.n
@@ -448,7 +452,8 @@ class Simulation:
                 bar.n = self.t
                 bar.close()
             if old is not None:
-                signal.signal(signal.SIGINT, old)
+                for sg, handler in old.items():
+                    signal.signal(sg, handler)
             csv.flush()
             self._write_run_json(time.perf_counter() - t_wall0)
         return self.summary()
