@@ -61,7 +61,8 @@ def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box
 def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
     """Particle shifting (METHOD §8): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric
     part is ``shift`` on entry, from the step's neighbour search; on return it holds δr_i),
-    r̄_i the mean neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²)."""
+    r̄_i the mean neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ
+    (∇ρ = ∇P/c²)."""
     for i in prange(nf):
         d = len(dimt)  # compile-time dimension (see numerics.dims)
         s0 = shift[i, 0] * coef
@@ -100,7 +101,11 @@ class PhaseTimer:
 
 
 class Stepper:
-    """Advances a ParticleSystem by one predictor–corrector step (METHOD §8)."""
+    """Advances a ParticleSystem by one predictor–corrector step (METHOD §8).
+
+    After a step, ``nl`` is that step's pair list with ``fw`` and ``ir2`` turned into the pair
+    weights ω_j F and 2 ω_j F (r·B̂·r)/r² (solver.kernels module docstring), not W'/r and 1/r².
+    """
 
     def __init__(self, system: ParticleSystem, contact=None):
         self.sys = system
