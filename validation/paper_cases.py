@@ -236,25 +236,30 @@ def report_a(lines: list[str]) -> None:
             )
         elif status == "interrupted":
             method += f" (in progress: interrupted at t = {info['time']:.3f} s, to be resumed)"
-        v235 = float(np.interp(0.235, t, vy))
+        v235 = float(np.interp(0.235, t, vy)) if t[-1] >= 0.235 else float("nan")
         # terminal window: 0.3-0.6 s while the disk is more than a diameter above the bottom
         # (the fast ghost runs reach the wall before 0.6 s)
         mask = (t > 0.3) & (t < 0.6) & (d["y"] - 0.00125 > 0.0025)
         vterm = float(-np.mean(vy[mask])) if mask.any() else float("nan")
         reach = np.nonzero(-vy >= 0.95 * V_TERMINAL)[0]
         t95 = float(t[reach[0]]) if reach.size else float("nan")
-        tm = REF_T <= min(0.65, t[-1])
-        rms = float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
+        tm = REF_T <= 0.65
+        rms = (
+            float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
+            if t[-1] >= 0.65 - 1e-9
+            else float("nan")
+        )
         if np.isfinite(vterm) and bnd in ("single_layer", "static_ghost"):
             res[(round(dx, 12), method)] = 100 * (vterm / V_TERMINAL - 1)
         if bnd == "single_layer" and np.isfinite(vterm):
             conv.append((dx, 100 * (v235 / -0.0535 - 1), 100 * (vterm / V_TERMINAL - 1), rms))
         lines.append(
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
-            f"{info['particles']} | {v235:.5f} | {100 * (v235 / -0.0535 - 1):+.2f} % | "
+            f"{info['particles']} | {_num(v235, '.5f')} | "
+            f"{_num(100 * (v235 / -0.0535 - 1), '+.2f', ' %')} | "
             f"{_num(vterm, '.5f')} | {_num(100 * (vterm / V_TERMINAL - 1), '+.2f', ' %')} | "
             f"{_num(t95, '.3f')} | "
-            f"{rms:.2e} | {_contact_eps(info):.3g}{_resumed_note(info)} | "
+            f"{_num(rms, '.2e')} | {_contact_eps(info):.3g}{_resumed_note(info)} | "
             f"{(d['y'].min() - 0.00125) / dx:.1f} | {info['wall_time_s'] / 60:.1f} min |"
         )
         ax.plot(
