@@ -240,7 +240,8 @@ def report_a(lines: list[str]) -> None:
         # terminal window: 0.3-0.6 s while the disk is more than a diameter above the bottom
         # (the fast ghost runs reach the wall before 0.6 s)
         mask = (t > 0.3) & (t < 0.6) & (d["y"] - 0.00125 > 0.0025)
-        vterm = float(-np.mean(vy[mask])) if mask.any() else float("nan")
+        covered = t[-1] >= 0.6 - 1e-9  # a run in progress has not covered the window yet
+        vterm = float(-np.mean(vy[mask])) if mask.any() and covered else float("nan")
         reach = np.nonzero(-vy >= 0.95 * V_TERMINAL)[0]
         t95 = float(t[reach[0]]) if reach.size else float("nan")
         tm = REF_T <= 0.65
