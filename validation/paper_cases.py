@@ -247,7 +247,7 @@ def report_a(lines: list[str]) -> None:
         tm = REF_T <= 0.65
         rms = (
             float(np.sqrt(np.mean((np.interp(REF_T[tm], t, vy) - REF_V[tm]) ** 2)))
-            if t[-1] >= 0.65 - 1e-9
+            if t[-1] >= REF_T[tm].max()  # the run covers the reference points it is scored on
             else float("nan")
         )
         if np.isfinite(vterm) and bnd in ("single_layer", "static_ghost"):
@@ -520,7 +520,9 @@ def report_c(lines: list[str]) -> None:
     fig.savefig(DOCS / "paper_C_velocity.png", dpi=130)
     plt.close(fig)
     lines += ["", "![case C](validation/paper_C_velocity.png)", ""]
-    for png in sorted(DOCS.glob("paper_C_pressure_34_*.png")):
+    for png in sorted(
+        DOCS.glob("paper_C_pressure_34_*.png"), key=lambda p: int(p.stem.rsplit("_", 1)[1])
+    ):
         lines.append(f"![case C pressure](validation/{png.name})")
     lines.append("")
 
@@ -614,11 +616,11 @@ def main(argv=None) -> int:
         "",
         "* `python validation/paper_cases.py run C --threads 1`, then `python "
         "validation/paper_cases.py run C --dx 1.6666666666666666e-4 --threads 1` and `python "
-        "validation/paper_cases.py run C --dx 1e-4 --threads 1` → `runs/paper/C_4000`, "
+        "validation/paper_cases.py run C --dx 1e-4 --threads 2` → `runs/paper/C_4000`, "
         "`runs/paper/C_6000`, `runs/paper/C_10000`: case C with the contact range fixed at "
-        "0.75 mm, each on one core while case A at δ = 1/15000 m held the other (the session-2 "
-        "run at D/δ = 10, with the contact law of before session 3, is kept in "
-        "runs/old/C_4000_oldcontact).",
+        "0.75 mm, the first two on one core while case A at δ = 1/15000 m held the other, the "
+        "third on both cores with case A interrupted (the session-2 run at D/δ = 10, with the "
+        "contact law of before session 3, is kept in runs/old/C_4000_oldcontact).",
         "* `python validation/paper_cases.py run A --dx 6.666666666666667e-05 --threads 1` → "
         "`runs/paper/A_15000` (271 362 particles, ≈ 48 000 steps to 0.8 s, ≈ 1.3e10 "
         "particle-steps: ≈ 4 h on one core), **in progress**: interrupted at the end of the "
