@@ -37,9 +37,9 @@ EXIT_RUNTIME = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 BYTES_PER_PARTICLE = 2048
-# measured at 121k particles (docs/performance.md, session 4): 9.2e5 particle-steps/s on one
-# thread and 1.30e6 on two at rest, 1.07e6 on two in a slow minute of the shared host
-# (5.35e5 per thread): the per-thread figure of that 2-thread run, rounded down
+# measured (docs/performance.md, session 4): the case-C run at 105k particles on two threads
+# made 1.13e6 particle-steps/s over its whole wall time, outputs included (5.65e5 per
+# thread); rounded down for the slower minutes of a shared host
 PARTICLE_STEPS_PER_THREAD = 5.3e5
 
 

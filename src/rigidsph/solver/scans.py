@@ -2,8 +2,8 @@
 
 The time step (METHOD §8: the largest speed and acceleration), the particle shifting (the
 largest speed) and the run's health checks each need one scan of the particle arrays. As
-NumPy expressions they were serial and made temporaries (≈ 10 % of a step at 120k
-particles); these kernels scan in parallel blocks and return what NumPy's ``max`` and
+NumPy expressions they were serial and made temporaries (≈ 12 % of a step at 120k
+particles, docs/performance.md); these kernels scan in parallel blocks and return what NumPy's ``max`` and
 ``argmax`` would: the same values, and the first index where several particles tie.
 """
 
