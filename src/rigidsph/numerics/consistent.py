@@ -113,15 +113,68 @@ def _solve_inplace(g, rhs, n, ref):
 
 
 @njit(cache=True, inline="always")
-def _accumulate_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, m, q3, t3, a4):
-    """Moments of particle i's pairs in 2-D, accumulated in registers:
-    M = −Σ ω W' r e e, Q = Σ ω W' eee, T = Σ ω W' r² eee, A1 = Σ ω W' r eeee
-    (component order of tensors.symmetric_tables(2)). With F = W'/r and x = r e:
-    M = −Σ ωF xx, Q = Σ ωF/r² xxx, T = Σ ωF xxx, A1 = Σ ωF/r² xxxx."""
+def _eliminate(rk, rr, inv):
+    """Row rr of an augmented 3×3 system minus (rr[k]/rk[k]) rk, from column k on
+    (``inv`` = 1/rk[k]); the columns before k are not read again and are left as they are."""
+    f = rr[0] * inv
+    if f == 0.0:
+        return rr
+    return (rr[0] - f * rk[0], rr[1] - f * rk[1], rr[2] - f * rk[2], rr[3] - f * rk[3])
+
+
+@njit(cache=True, inline="always")
+def _solve3(r0, r1, r2, ref):
+    """`_solve_inplace` for n = 3, on the augmented rows (g_r0, g_r1, g_r2, rhs_r) held in
+    registers: the same pivots, tolerance and operations in the same order, so the same
+    bits. Returns (ok, x0, x1, x2)."""
+    scale = ref if ref > 0.0 else 0.0
+    for v in (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2]):
+        if abs(v) > scale:
+            scale = abs(v)
+    if scale == 0.0:
+        return False, 0.0, 0.0, 0.0
+    tol = SINGULAR_PIVOT * scale
+    # column 0: the first row with the largest |entry| is the pivot
+    best = abs(r0[0])
+    if abs(r1[0]) > best and abs(r1[0]) >= abs(r2[0]):
+        best = abs(r1[0])
+        r0, r1 = r1, r0
+    elif abs(r2[0]) > best:
+        best = abs(r2[0])
+        r0, r2 = r2, r0
+    if best < tol:
+        return False, 0.0, 0.0, 0.0
+    inv = 1.0 / r0[0]
+    r1 = _eliminate(r0, r1, inv)
+    r2 = _eliminate(r0, r2, inv)
+    # column 1 (the rotated rows put the entry of column 1 first for `_eliminate`)
+    best = abs(r1[1])
+    if abs(r2[1]) > best:
+        best = abs(r2[1])
+        r1, r2 = r2, r1
+    if best < tol:
+        return False, 0.0, 0.0, 0.0
+    inv = 1.0 / r1[1]
+    s1 = _eliminate((r1[1], r1[2], r1[3], 0.0), (r2[1], r2[2], r2[3], 0.0), inv)
+    r2 = (r2[0], s1[0], s1[1], s1[2])
+    if abs(r2[2]) < tol:
+        return False, 0.0, 0.0, 0.0
+    x2 = r2[3] / r2[2]
+    x1 = (r1[3] - r1[2] * x2) / r1[1]
+    x0 = ((r0[3] - r0[1] * x1) - r0[2] * x2) / r0[0]
+    return True, x0, x1, x2
+
+
+@njit(cache=True, inline="always")
+def _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag):
+    """`correction_row` in 2-D with every moment, B_i and the 3×3 system of B̂_i in
+    registers. With F = W'/r and x = r e the moments are M = −Σ ωF xx, Q = Σ ωF/r² xxx,
+    T = Σ ωF xxx, A1 = Σ ωF/r² xxxx (component order of tensors.symmetric_tables(2)); the
+    system Σ_s mult_s A_(s, row) X_s = −δ is that of the table-driven loop, written out."""
     m00 = m01 = m11 = 0.0
-    q0 = q1 = q2 = q3_ = 0.0
-    t0 = t1 = t2 = t3_ = 0.0
-    a0 = a1 = a2 = a3 = a4_ = 0.0
+    q0 = q1 = q2 = q3 = 0.0
+    t0 = t1 = t2 = t3 = 0.0
+    a0 = a1 = a2 = a3 = a4 = 0.0
     for p in range(start[i], start[i + 1]):
         x = dx[p, 0]
         y = dx[p, 1]
@@ -141,34 +194,54 @@ def _accumulate_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, m, q3, t3, a4):
             q0 += ci * xxx
             q1 += ci * xxy
             q2 += ci * xyy
-            q3_ += ci * yyy
+            q3 += ci * yyy
             t0 += c * xxx
             t1 += c * xxy
             t2 += c * xyy
-            t3_ += c * yyy
+            t3 += c * yyy
             a0 += ci * xx * xx
             a1 += ci * xx * xy
             a2 += ci * xx * yy
             a3 += ci * xy * yy
-            a4_ += ci * yy * yy
-    m[0, 0] = m00
-    m[0, 1] = m01
-    m[1, 0] = m01
-    m[1, 1] = m11
+            a4 += ci * yy * yy
+    det = m00 * m11 - m01 * m01
+    f = 0
+    if abs(det) > SINGULAR_DET:
+        inv = 1.0 / det
+        b00 = m11 * inv
+        b01 = -m01 * inv
+        b10 = -m01 * inv
+        b11 = m00 * inv
+    else:
+        f |= FLAG_B
+        b00 = b11 = 1.0
+        b01 = b10 = 0.0
+    B[i, 0, 0] = b00
+    B[i, 0, 1] = b01
+    B[i, 1, 0] = b10
+    B[i, 1, 1] = b11
     if want_bhat:
-        q3[0] = q0
-        q3[1] = q1
-        q3[2] = q2
-        q3[3] = q3_
-        t3[0] = t0
-        t3[1] = t1
-        t3[2] = t2
-        t3[3] = t3_
-        a4[0] = a0
-        a4[1] = a1
-        a4[2] = a2
-        a4[3] = a3
-        a4[4] = a4_
+        # v[s, f] = Σ_e Q_(s e) B_(e f); rows (0,0), (0,1), (1,1) of T(f, row) are
+        # (t0, t1), (t1, t2), (t2, t3); A1(s, row) by the number of indices equal to 1
+        v00 = q0 * b00 + q1 * b10
+        v01 = q0 * b01 + q1 * b11
+        v10 = q1 * b00 + q2 * b10
+        v11 = q1 * b01 + q2 * b11
+        v20 = q2 * b00 + q3 * b10
+        v21 = q2 * b01 + q3 * b11
+        r0 = (a0 + v00 * t0 + v01 * t1, 2.0 * (a1 + v10 * t0 + v11 * t1), a2 + v20 * t0 + v21 * t1, -1.0)  # fmt: skip
+        r1 = (a1 + v00 * t1 + v01 * t2, 2.0 * (a2 + v10 * t1 + v11 * t2), a3 + v20 * t1 + v21 * t2, 0.0)  # fmt: skip
+        r2 = (a2 + v00 * t2 + v01 * t3, 2.0 * (a3 + v10 * t2 + v11 * t3), a4 + v20 * t2 + v21 * t3, -1.0)  # fmt: skip
+        # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
+        ok, x0, x1, x2 = _solve3(r0, r1, r2, m00 + m11)
+        if not ok:
+            f |= FLAG_BHAT
+            x0, x1, x2 = 1.0, 0.0, 1.0
+        Bhat[i, 0, 0] = x0
+        Bhat[i, 0, 1] = x1
+        Bhat[i, 1, 0] = x1
+        Bhat[i, 1, 1] = x2
+    flag[i] = f
 
 
 @njit(cache=True, inline="always")
@@ -200,39 +273,6 @@ def _accumulate_generic(i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, 
 
 
 @njit(cache=True, inline="always")
-def _system_2d(q3, t3, a4, binv, g, rhs):
-    """The 3×3 system Σ_s mult_s A_(s, row) X_s = −δ of B̂ in 2-D, written out (same result
-    as the table-driven loop of correction_kernel, without the index tables)."""
-    q0, q1, q2, q3_ = q3[0], q3[1], q3[2], q3[3]
-    t0, t1, t2, t3_ = t3[0], t3[1], t3[2], t3[3]
-    b00, b01, b10, b11 = binv[0, 0], binv[0, 1], binv[1, 0], binv[1, 1]
-    # v[s, f] = Σ_e Q_(s e) B_(e f)
-    v00 = q0 * b00 + q1 * b10
-    v01 = q0 * b01 + q1 * b11
-    v10 = q1 * b00 + q2 * b10
-    v11 = q1 * b01 + q2 * b11
-    v20 = q2 * b00 + q3_ * b10
-    v21 = q2 * b01 + q3_ * b11
-    # T(f, row) for rows (0,0), (0,1), (1,1)
-    tr0 = (t0, t1)
-    tr1 = (t1, t2)
-    tr2 = (t2, t3_)
-    # A₁(s, row) by the number of indices equal to 1
-    g[0, 0] = a4[0] + v00 * tr0[0] + v01 * tr0[1]
-    g[0, 1] = 2.0 * (a4[1] + v10 * tr0[0] + v11 * tr0[1])
-    g[0, 2] = a4[2] + v20 * tr0[0] + v21 * tr0[1]
-    g[1, 0] = a4[1] + v00 * tr1[0] + v01 * tr1[1]
-    g[1, 1] = 2.0 * (a4[2] + v10 * tr1[0] + v11 * tr1[1])
-    g[1, 2] = a4[3] + v20 * tr1[0] + v21 * tr1[1]
-    g[2, 0] = a4[2] + v00 * tr2[0] + v01 * tr2[1]
-    g[2, 1] = 2.0 * (a4[3] + v10 * tr2[0] + v11 * tr2[1])
-    g[2, 2] = a4[4] + v20 * tr2[0] + v21 * tr2[1]
-    rhs[0] = -1.0
-    rhs[1] = 0.0
-    rhs[2] = -1.0
-
-
-@njit(cache=True, inline="always")
 def correction_scratch(d, tables):
     """Per-work-item scratch arrays of `correction_row` (allocated once per block)."""
     n2 = tables[0].shape[0]
@@ -254,17 +294,25 @@ def correction_scratch(d, tables):
 @njit(cache=True, inline="always")
 def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):
     """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (METHOD §3);
-    ``tables`` = tensors.symmetric_tables(d) as one tuple."""
+    ``tables`` = tensors.symmetric_tables(d) as one tuple. In 2-D the row is computed in
+    registers by `_correction_row_2d` (same bits); other dimensions use the tables and the
+    per-block ``scratch``."""
+    if dx.shape[1] == 2:
+        _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag)
+    else:
+        correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):  # fmt: skip
+    """`correction_row` in any dimension, driven by the index ``tables`` with the per-block
+    ``scratch`` arrays (used for 1-D and 3-D; in 2-D it is the reference that
+    `_correction_row_2d` is tested against)."""
     idx2, map2, mult2, idx3, map3, idx4, map4 = tables
     d = dx.shape[1]
     n2 = idx2.shape[0]
     m, binv, e, q3, t3, a4, v, g, rhs = scratch
-    if d == 2:
-        _accumulate_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, m, q3, t3, a4)
-    else:
-        _accumulate_generic(
-            i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4
-        )
+    _accumulate_generic(i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4)
     det = _invert_sym(m, binv, d)
     f = 0
     if not (abs(det) > SINGULAR_DET):
@@ -275,9 +323,7 @@ def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, 
     for a in range(d):
         for b in range(d):
             B[i, a, b] = binv[a, b]
-    if want_bhat and d == 2:
-        _system_2d(q3, t3, a4, binv, g, rhs)
-    elif want_bhat:
+    if want_bhat:
         # v[s, f] = Σ_e Q_{ab e} B_{e f} for s = (a, b)
         for s in range(n2):
             a = idx2[s, 0]

@@ -214,19 +214,34 @@ def pair_weights_kernel(dimt, lo, hi, start, nbr, dx, fw, ir2, vol, Bhat):
 
 
 @njit(cache=True, inline="always")
-def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out):
+def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out, weigh, vol, Bhat):
     """⟨∇V⟩_i (s5) and, for a fluid particle (i < nf), ⟨∇²V⟩_i (s14) from the same pairs
     while they are in cache (the Laplacian needs ⟨∇V⟩_i itself); ``wf``, ``wl`` are the pair
-    weights of the module docstring."""
+    weights of the module docstring. With ``weigh`` (the first sweep of a step) they still
+    hold F and 1/r² on entry and the gradient loop turns them into the weights as it goes,
+    exactly as `pair_weights_row` does (``vol``, ``Bhat``: ω and B̂; unused otherwise)."""
     d = len(dimt)  # compile-time dimension (see numerics.dims)
     vi0 = v[i, 0]
     vi1 = v[i, 1] if d > 1 else 0.0
     vi2 = v[i, 2] if d > 2 else 0.0
+    b00 = b01 = b02 = b11 = b12 = b22 = 0.0
+    if weigh:
+        b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
     for p_ in range(start[i], start[i + 1]):
         j = nbr[p_]
-        c = wf[p_]
         x0 = dx[p_, 0]
+        if weigh:
+            ebe = b00 * x0 * x0
+            if d > 1:
+                ebe += dx[p_, 1] * (b01 * x0 + b11 * dx[p_, 1])
+            if d > 2:
+                ebe += dx[p_, 2] * (b02 * x0 + b12 * dx[p_, 1] + b22 * dx[p_, 2])
+            c = vol[j] * wf[p_]
+            wl[p_] = 2.0 * c * wl[p_] * ebe
+            wf[p_] = c
+        else:
+            c = wf[p_]
         dv0 = c * (v[j, 0] - vi0)
         g00 += dv0 * x0
         if d > 1:
@@ -309,7 +324,7 @@ def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out)
 def velocity_pass_kernel(dimt, lo, hi, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out):
     """`velocity_row` for every particle in [lo, hi)."""
     for i in prange(lo, hi):
-        velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out)
+        velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out, False, v, B)
 
 
 @njit(cache=True, parallel=True)
@@ -317,17 +332,18 @@ def correction_velocity_kernel(
     dimt, lo, hi, nf, start, nbr, dx, fw, ir2, vol, tables, B, Bhat, flag, v, gradv_out, lapv_out
 ):
     """The first sweep of a step, one row at a time while its pairs are in cache: B_i, B̂_i
-    (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)), then the row's
-    pair weights (`pair_weights_row`: on return ``fw`` holds wf and ``ir2`` holds wl), then
-    the first stage's `velocity_row`."""
+    (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)), then the first
+    stage's `velocity_row`, whose gradient loop also forms the row's pair weights (on return
+    ``fw`` holds wf and ``ir2`` holds wl, the values of `pair_weights_row`)."""
     d = dx.shape[1]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
         scratch = correction_scratch(d, tables)
         for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
             correction_row(i, start, nbr, dx, fw, ir2, vol, tables, True, scratch, B, Bhat, flag)
-            pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat)
-            velocity_row(dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out)
+            velocity_row(
+                dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out, True, vol, Bhat
+            )
 
 
 @njit(cache=True, parallel=True)
