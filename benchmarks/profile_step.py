@@ -7,7 +7,9 @@ Builds case A (as benchmarks/step.py), runs two steps, then times, each as the b
 
 * the stages of the neighbour search (grid, cell ids, counting sort, gather of the sorted
   positions, the counting sweep, the prefix sum, the store of the pairs with the shifting
-  geometry) and the number of candidates tested per particle;
+  geometry) and the number of candidates tested per particle; with the case's Verlet skin
+  (``numerics.neighbour_skin``), the candidate search and the two passes over the candidates
+  that each step runs instead;
 * the correction tensors alone (B only, and B with B̂, `numerics.consistent.correction_kernel`)
   and a bare loop over the pairs that forms only B's three moment sums, i.e. the floor that
   reading the pairs and summing sets;
@@ -135,6 +137,27 @@ def main(argv=None) -> int:
     # candidates per particle: the (2 sub + 1)^d stencil times the mean cell occupancy
     cand = float(np.prod(2 * sub[:d] + 1)) * n / ncells
 
+    # the Verlet-skin path of a run (numerics.neighbour_skin): the candidate search, done
+    # now and then, and the two passes of every step over the candidates
+    sk = nb.NeighbourSearch(d, se.h, se.box if np.any(se.box > 0) else None, skin=se.skin)
+    if sk.skin > 0.0:
+        sk.build(x, geom)
+        ms[f"skin {sk.skin / se.h:g} h: candidate search + row sort"] = best(
+            lambda: (
+                sk._count(x, sk.h + sk.skin),
+                nb._sort_rows(sk._buf, np.diff(sk._start).astype(np.int32)),
+            ),
+            a.repeats,
+        )
+        sk.build(x, geom)  # candidates of x again
+        ncand_per = float(sk._ncand.mean())
+        ms["skin: count candidates within h (every step)"] = best(
+            lambda: nb._count_candidates(sk._dimt, x, sk.box, sk.h, sk._ncand, sk._buf, sk._start),
+            a.repeats,
+        )
+        sk.build(x, geom)
+        ms["skin: build from candidates (every step)"] = best(lambda: sk.build(x, geom), a.repeats)
+
     # correction tensors and pair weights (on fresh pairs)
     nl = se.build(x, geom)
     t = symmetric_tables(d)
@@ -165,6 +188,8 @@ def main(argv=None) -> int:
         f"case A, dx = {a.dx:g}: {n} particles, {npairs / n:.2f} pairs and about "
         f"{cand:.1f} candidates per particle, {a.threads} thread(s), best of {a.repeats}"
     )
+    if sk.skin > 0.0:
+        print(f"  (with the skin: {ncand_per:.2f} candidates per particle)")
     for k, v in ms.items():
         print(f"  {k:48s} {1e3 * v:7.2f} ms   {1e9 * v / npairs:6.2f} ns/pair")
     for k, v in loop.items():

@@ -1,13 +1,15 @@
 """Throughput of the complete step on paper case A (issue: performance).
 
     python benchmarks/step.py [--dx 2e-4 1e-4 5e-5] [--steps 20] [--threads 1 2]
-                              [--json out.json]
+                              [--set KEY=VALUE ...] [--json out.json]
 
 For each resolution and thread count (each in a fresh subprocess, so the thread pool is
 set before Numba starts) it builds case A (single-layer walls, modified continuity and
 shifting on), runs a warm-up step, then times ``--steps`` steps and reports particle-steps
-per second, pair interactions per second, the time per phase and the peak resident memory
-per particle. Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
+per second, pair interactions per second, the time per phase, the peak resident memory
+per particle and how many cell searches the neighbour search ran per step (fewer than one
+with a Verlet skin, ``numerics.neighbour_skin``; the steps start from rest, where the
+candidates last longest). ``--set`` overrides case keys as ``rigidsph run --set`` does. Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
 0.02 × 0.06 / dx²).
 """
 
@@ -25,15 +27,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _child(dx: float, steps: int) -> dict:
+def _child(dx: float, steps: int, sets: list[str]) -> dict:
     import numba
 
     from rigidsph.io.case import Case
     from rigidsph.solver.simulation import Simulation
 
-    case = Case.from_toml(
-        ROOT / "cases" / "single_disk.toml", overrides={"resolution.dx": dx, "time.end": 1.0}
-    )
+    over = dict(kv.split("=", 1) for kv in sets)
+    over.update({"resolution.dx": dx, "time.end": 1.0})
+    case = Case.from_toml(ROOT / "cases" / "single_disk.toml", overrides=over)
     from rigidsph.solver.integrator import (
         PAIR_VISITS_PER_STEP,
     )  # (and JIT caches, before the baseline)
@@ -45,6 +47,7 @@ def _child(dx: float, steps: int) -> dict:
     st = sim.stepper
     st.timer.t.clear()
     pairs0 = st.pairs_total
+    searches0 = st.search.searches
     t0 = time.perf_counter()
     sim.advance(1e9, max_steps=steps)
     wall = time.perf_counter() - t0
@@ -62,6 +65,8 @@ def _child(dx: float, steps: int) -> dict:
         "pair_interactions_per_second": pairs * PAIR_VISITS_PER_STEP * steps / wall,
         "phase_seconds_per_step": {k: v / steps for k, v in st.timer.t.items()},
         "peak_rss_bytes_per_particle": (rss - rss0 * 1024) / n,
+        "cell_searches_per_step": (st.search.searches - searches0) / steps,
+        "overrides": sets,
         "baseline_rss_bytes": rss0 * 1024,
     }
 
@@ -71,16 +76,18 @@ def main(argv=None) -> int:
     ap.add_argument("--dx", type=float, nargs="+", default=[2e-4, 1e-4, 5e-5])
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
-        print(json.dumps(_child(a.dx[0], a.steps)))
+        print(json.dumps(_child(a.dx[0], a.steps, a.set)))
         return 0
 
     def child(dx: float, steps: int, threads: int) -> dict:
         out = subprocess.run(
-            [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)],
+            [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)]
+            + [f"--set={kv}" for kv in a.set],
             env=dict(os.environ, NUMBA_NUM_THREADS=str(threads)),
             capture_output=True,
             text=True,
@@ -103,7 +110,8 @@ def main(argv=None) -> int:
             print(
                 f"N={r['particles']:>7d} threads={th}  {r['particle_steps_per_second']:.3g} "
                 f"particle-steps/s  {r['pair_interactions_per_second']:.3g} pairs/s  "
-                f"{r['peak_rss_bytes_per_particle']:.0f} B/particle  [ms/step: {ph}]",
+                f"{r['peak_rss_bytes_per_particle']:.0f} B/particle  "
+                f"{r['cell_searches_per_step']:.2f} searches/step  [ms/step: {ph}]",
                 flush=True,
             )
     if a.json:

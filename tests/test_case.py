@@ -82,6 +82,7 @@ def test_good_case_resolves_with_defaults():
         "seed": 12345,
         "ghost_layers": 3,
         "resort_interval": 20,
+        "neighbour_skin": 0.1,
         "wall_pressure_solid_neighbours": False,
     }
     assert r["contact"] == {"enabled": True, "range": 3.0, "distance": 0.0, "stiffness": 0.0}

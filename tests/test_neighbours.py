@@ -475,3 +475,123 @@ def test_build_sums_the_shifting_geometry_of_xu_et_al(dim, periodic, overflow):
     np.testing.assert_allclose(geom, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
     with pytest.raises(ValueError, match="shift_geom has 3 rows"):
         search.build(x, np.empty((3, dim)))
+
+
+# ------------------------------------------------------------------------- Verlet skin
+def _rows_sorted(nl):
+    """The pair list with each row's neighbours in ascending j (pair data permuted along)."""
+    perm = np.concatenate(
+        [
+            a + np.argsort(nl.nbr[a:b], kind="stable")
+            for a, b in zip(nl.start[:-1], nl.start[1:], strict=True)
+        ]
+        + [np.empty(0, np.int64)]
+    )
+    return nl.start, nl.nbr[perm], nl.dx[perm], nl.fw[perm], nl.ir2[perm]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_skin_search_gives_the_fresh_pairs_as_particles_move(dim, periodic):
+    """With a Verlet skin the candidates (within h + skin) are searched only when some
+    particle has moved more than skin/2 since, or when ``version`` changes. At every build
+    the pairs are exactly those of a fresh search at the current positions — the same set,
+    with each row in ascending j and the same pair data bit for bit — while most builds
+    reuse the candidates. The shifting geometry agrees to round-off (its sums run in another
+    order)."""
+    rng = np.random.default_rng([47, dim, periodic])
+    h = 0.2
+    skin = 0.05
+    n = 300 if dim == 2 else 500
+    x = rng.random((n, dim))
+    box = np.ones(dim) if periodic else None
+    search = NeighbourSearch(dim, h, box, skin=skin)
+    search.width = 256  # room for every row's candidates (overflow: the next test)
+    expected = 0  # searches the skin rule calls for, tracked here independently
+    xref, vref = None, None
+    for step in range(12):
+        version = step // 8  # one reordering of the caller's arrays, at step 8
+        x = x + rng.uniform(-0.05, 0.05, x.shape) * skin / np.sqrt(dim)  # a drift
+        if step == 4:
+            x[7] += 0.6 * skin / np.sqrt(dim)  # one particle jumps by more than skin/2
+        if periodic:
+            x = x - np.floor(x)  # wrapped positions: the displacement test uses the image
+        if xref is None or version != vref:
+            moved = np.inf
+        else:
+            e = x - xref
+            if periodic:
+                e -= np.round(e)
+            moved = np.sqrt((e * e).sum(axis=1)).max()
+        if moved > 0.5 * skin:
+            expected += 1
+            xref, vref = x.copy(), version
+        geom = np.empty((n, dim))
+        nl = search.build(x, geom, version)
+        assert search.searches == expected
+        plain = NeighbourSearch(dim, h, box)
+        plain.width = 256  # every row from the buffer (an overflowing row's periodic dx,
+        fresh = plain.build(x)  # found with per-cell shifts, differs by round-off)
+        check_against_brute_force(nl, x, h, box, kdtree=False)
+        for a, b in zip(nl.start[:-1], nl.start[1:], strict=True):
+            assert np.all(np.diff(nl.nbr[a:b]) > 0), "rows not in ascending j"
+        ref = _rows_sorted(fresh)
+        assert np.array_equal(nl.start, ref[0]) and np.array_equal(nl.nbr, ref[1])
+        for got, want in zip((nl.dx, nl.fw, nl.ir2), ref[2:], strict=True):
+            assert np.array_equal(got, want)
+        geom0 = np.empty((n, dim))
+        NeighbourSearch(dim, h, box).build(x, geom0)
+        np.testing.assert_allclose(geom, geom0, rtol=0, atol=1e-12 * np.abs(geom0).max())
+    # the first build, the jump at step 4, the new version at step 8 (and the drift, if it
+    # ever adds up to skin/2): most of the 12 builds reused their candidates
+    assert 3 <= expected <= 5
+
+
+def test_skin_finds_a_pair_that_closed_by_almost_the_whole_skin():
+    """Two particles found at h + 0.95 skin that then approach each other by 0.49 skin each
+    (less than skin/2: no new search) are within h and must be a pair."""
+    h, skin = 0.2, 0.05
+    x = np.array([[0.0, 0.0], [h + 0.95 * skin, 0.0], [5.0, 5.0]])
+    search = NeighbourSearch(2, h, skin=skin)
+    assert search.build(x).n_pairs == 0
+    x2 = x + np.array([[0.49 * skin, 0.0], [-0.49 * skin, 0.0], [0.0, 0.0]])
+    nl = search.build(x2)
+    assert search.searches == 1
+    assert nl.n_pairs == 2 and sorted(nl.nbr.tolist()) == [0, 1]
+    x3 = x2 + np.array([[0.0, 0.0], [-0.02 * skin, 0.0], [0.0, 0.0]])  # 0.51 skin: search
+    search.build(x3)
+    assert search.searches == 2
+
+
+def test_skin_rejects_bad_values_and_short_periodic_boxes():
+    with pytest.raises(ValueError, match="skin must be a finite length >= 0"):
+        NeighbourSearch(2, 0.2, skin=-0.1)
+    with pytest.raises(ValueError, match=r"must exceed 2 \(h \+ skin\)"):
+        NeighbourSearch(2, 0.2, box=[0.45, 0.0], skin=0.05)
+    NeighbourSearch(2, 0.2, box=[0.45, 0.0])  # without a skin 0.45 > 2h is enough
+
+
+def test_skin_candidates_overflowing_the_buffer_widen_it_and_search_again():
+    rng = np.random.default_rng(5)
+    x = rng.random((400, 2))
+    search = NeighbourSearch(2, 0.2, skin=0.05)
+    search.width = 1
+    nl = search.build(x)
+    assert search.searches == 2 and search.width > 1
+    check_against_brute_force(nl, x, 0.2)
+    ref = _rows_sorted(find_neighbours(x, 0.2))
+    assert np.array_equal(nl.nbr, ref[1]) and np.array_equal(nl.dx, ref[2])
+
+
+def test_solver_skin_is_the_case_fraction_of_h_or_none_on_a_short_periodic_axis():
+    from types import SimpleNamespace
+
+    from rigidsph.solver.integrator import search_skin
+
+    def pr(box, frac=0.1):
+        return SimpleNamespace(neighbour_skin=frac, h=0.2, box=np.asarray(box, float))
+
+    assert search_skin(pr([0.0, 0.0])) == pytest.approx(0.02)
+    assert search_skin(pr([1.0, 0.0])) == pytest.approx(0.02)
+    assert search_skin(pr([0.44, 0.0])) == 0.0  # 0.44 ≤ 2 (h + skin): a search every step
+    assert search_skin(pr([1.0, 0.0], 0.0)) == 0.0

@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigidsph.solver.scans import SCAN_BLOCK, max_norm, scan_fluid
+from rigidsph.solver.scans import (
+    SCAN_BLOCK,
+    count_flagged,
+    in_box,
+    max_norm,
+    reciprocal,
+    scan_fluid,
+)
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -79,3 +86,28 @@ def test_scan_fluid_matches_the_numpy_checks(dim):
     assert both(x, v, rho)[0] == 2 * SCAN_BLOCK + 1
     x[5, dim - 1] = -np.inf
     assert both(x, v, rho)[0] == 5
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_in_box_is_numpys_nonzero(dim):
+    """The per-body candidates of the clearance safeguard: exactly the indices (in order)
+    of the boolean mask |x − c| < reach on every axis, across block boundaries."""
+    rng = np.random.default_rng(dim)
+    n = 3 * SCAN_BLOCK + 17
+    x = rng.uniform(-1.0, 1.0, (n + 50, dim))
+    c = rng.uniform(-0.5, 0.5, dim)
+    for reach in (0.0, 0.05, 0.3, 5.0):
+        want = np.nonzero(np.all(np.abs(x[:n] - c) < reach, axis=1))[0]
+        got = in_box(x, n, c, reach)
+        assert got.dtype == np.int64 and np.array_equal(got, want)
+
+
+def test_count_flagged_and_reciprocal_are_numpys():
+    rng = np.random.default_rng(3)
+    flag = rng.integers(0, 4, 2 * SCAN_BLOCK + 5).astype(np.int8)
+    for mask in (1, 2, 3):
+        assert count_flagged(flag, mask) == np.count_nonzero(flag & mask)
+    a = rng.uniform(900.0, 1100.0, 10_001)
+    out = np.empty_like(a)
+    reciprocal(a, out)
+    assert np.array_equal(out, np.divide(1.0, a))

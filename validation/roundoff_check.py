@@ -1,13 +1,15 @@
 """Do two versions of rigidsph give the same results up to round-off?
 
-    python validation/roundoff_check.py --base 609c828 [--threads 1]
+    python validation/roundoff_check.py --base 609c828 [--threads 1] [--new-set KEY=VALUE ...]
 
 Checks out ``--base`` (any git revision) into a temporary worktree, runs a few short cases
 with it and with the working tree — case A (single layer, and static ghosts), Taylor–Green
 (periodic) and the two-disk case B (contact, two bodies) — and prints, for each, the largest
 difference of the final particle fields and of the bodies' velocities relative to their size.
 Optimisations must leave these at the level of floating-point round-off (≲ 1e-12 after a
-few hundred steps; chaotic growth over long runs aside).
+few hundred steps; chaotic growth over long runs aside). ``--new-set`` adds case overrides to
+the working tree's runs only (keys the base may not know), e.g. ``--new-set
+numerics.neighbour_skin=0`` for a cell search at every step, as before the Verlet skin.
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--base", required=True, help="git revision to compare against")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--new-set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
@@ -92,7 +95,7 @@ def main(argv=None) -> int:
                 case, sets = CASES[name]
                 ra, rb = Path(tmp) / f"{name}_base", Path(tmp) / f"{name}_new"
                 run(base, case, sets, ra, a.threads)
-                run(ROOT, case, sets, rb, a.threads)
+                run(ROOT, case, sets + a.new_set, rb, a.threads)
                 d = compare(ra, rb)
                 worst = max(worst, *d.values())
                 print(f"{name:13s} " + "  ".join(f"{k} {v:.1e}" for k, v in d.items()), flush=True)

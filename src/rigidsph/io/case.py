@@ -86,6 +86,7 @@ SCHEMA: dict[str, tuple[str, ...]] = {
         "seed",
         "ghost_layers",
         "resort_interval",
+        "neighbour_skin",
         "wall_pressure_solid_neighbours",
     ),
     "bodies": (
@@ -128,6 +129,7 @@ MIN_DOMAIN_CELLS = 8.0  # the domain must be at least 8 dx across on every axis
 MACH_ERROR = 5.0  # error if c < 5 U
 MACH_WARN = 10.0  # warning if c < 10 U (the paper's rule)
 BYTES_PER_PARTICLE = 2048
+NEIGHBOUR_SKIN = 0.1  # default Verlet skin of the neighbour search, a fraction of h
 H_FACTOR_RANGE = (2.0, 4.0)
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 CASE_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
@@ -950,6 +952,13 @@ def _resolve_numerics(data: dict) -> dict:
         "seed": _as_int(t.raw("seed", 12345), t.key("seed"), ge=0, lt=2**63),
         "ghost_layers": _as_int(t.raw("ghost_layers", 3), t.key("ghost_layers"), ge=1, le=5),
         "resort_interval": _as_int(t.raw("resort_interval", 20), t.key("resort_interval"), ge=1),
+        "neighbour_skin": _as_float(
+            t.raw("neighbour_skin", NEIGHBOUR_SKIN),
+            t.key("neighbour_skin"),
+            "fraction of h",
+            ge=0.0,
+            le=1.0,
+        ),  # fmt: skip
         "wall_pressure_solid_neighbours": _as_bool(
             t.raw("wall_pressure_solid_neighbours", False), t.key("wall_pressure_solid_neighbours")
         ),

@@ -5,7 +5,8 @@ The result is a compressed pair list (CSR): the neighbours of particle i are
 image on periodic axes), the kernel weight F_ij = W'(r_ij)/r_ij (so ∇_i W_ij = F_ij r_ij) and
 1/r_ij² are stored once, so that every operator pass of a step reads the same pair data
 (METHOD.md §1 notation) and none of them divides. Self-pairs are excluded.
-All loops are Numba kernels free of Python objects.
+All loops are Numba kernels free of Python objects. `NeighbourSearch` can keep a Verlet skin:
+the cell search then runs only when particles have moved far enough (its docstring).
 """
 
 from __future__ import annotations
@@ -323,6 +324,28 @@ def _pair_pass(
             _store_geom(geom, i, d, p - start[i], acc)
 
 
+@njit(cache=True, inline="always")
+def _min_image(i, j, x, box, d):
+    """r_i − r_j with the minimum image on periodic axes (as `_store_from_buffer`), and r²."""
+    d0 = x[i, 0] - x[j, 0]
+    if box[0] > 0.0:
+        d0 -= box[0] * np.round(d0 / box[0])
+    r2 = d0 * d0
+    d1 = 0.0
+    d2 = 0.0
+    if d > 1:
+        d1 = x[i, 1] - x[j, 1]
+        if box[1] > 0.0:
+            d1 -= box[1] * np.round(d1 / box[1])
+        r2 += d1 * d1
+    if d > 2:
+        d2 = x[i, 2] - x[j, 2]
+        if box[2] > 0.0:
+            d2 -= box[2] * np.round(d2 / box[2])
+        r2 += d2 * d2
+    return d0, d1, d2, r2
+
+
 @njit(cache=True, parallel=True)
 def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
     """Store the pairs of every particle whose neighbours all fit in ``buf`` (the others
@@ -340,47 +363,124 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
         cnt = start[i + 1] - p0
         if cnt > width:
             continue
-        xi0 = x[i, 0]
-        xi1 = x[i, 1] if d > 1 else 0.0
-        xi2 = x[i, 2] if d > 2 else 0.0
         acc = (0.0, 0.0, 0.0, 0.0)
         for k in range(cnt):
             j = buf[i, k]
-            d0 = xi0 - x[j, 0]
-            if box[0] > 0.0:
-                d0 -= box[0] * np.round(d0 / box[0])
-            r2 = d0 * d0
-            d1 = 0.0
-            d2 = 0.0
-            if d > 1:
-                d1 = xi1 - x[j, 1]
-                if box[1] > 0.0:
-                    d1 -= box[1] * np.round(d1 / box[1])
-                r2 += d1 * d1
-            if d > 2:
-                d2 = xi2 - x[j, 2]
-                if box[2] > 0.0:
-                    d2 -= box[2] * np.round(d2 / box[2])
-                r2 += d2 * d2
+            d0, d1, d2, r2 = _min_image(i, j, x, box, d)
             acc = _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
         if want_geom:
             _store_geom(geom, i, d, cnt, acc)
+
+
+@njit(cache=True, parallel=True)
+def _count_candidates(dimt, x, box, h, ncand, buf, start):
+    """start[i + 1] = the number of row i's skin candidates ``buf[i, :ncand[i]]`` now closer
+    than h (`NeighbourSearch`, Verlet skin)."""
+    n = x.shape[0]
+    h2 = h * h
+    for i in prange(n):
+        d = len(dimt)
+        cnt = 0
+        for k in range(ncand[i]):
+            r2 = _min_image(i, buf[i, k], x, box, d)[3]
+            if r2 < h2:
+                cnt += 1
+        start[i + 1] = cnt
+
+
+@njit(cache=True, parallel=True)
+def _store_candidates(dimt, x, box, h, ncand, buf, start, nbr, dxp, fwp, ir2p, geom):
+    """Store the pairs of row i: its skin candidates now closer than h, in candidate order,
+    with the pair data and shifting geometry of `_store_from_buffer`."""
+    n = x.shape[0]
+    want_geom = geom.shape[0] > 0
+    h2 = h * h
+    inv_h = 1.0 / h
+    c20 = -20.0 * sigma(h, x.shape[1]) * inv_h * inv_h
+    for i in prange(n):
+        d = len(dimt)
+        p = start[i]
+        acc = (0.0, 0.0, 0.0, 0.0)
+        for k in range(ncand[i]):
+            j = buf[i, k]
+            d0, d1, d2, r2 = _min_image(i, j, x, box, d)
+            if r2 < h2:
+                acc = _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
+                p += 1
+        if want_geom:
+            _store_geom(geom, i, d, p - start[i], acc)
+
+
+@njit(cache=True, parallel=True)
+def _sort_rows(buf, ncand):
+    """Sort each row's candidates ``buf[i, :ncand[i]]`` by particle index (insertion sort:
+    rows are short and nearly sorted already, the particles being kept in cell order)."""
+    for i in prange(buf.shape[0]):
+        for k in range(1, ncand[i]):
+            v = buf[i, k]
+            m = k - 1
+            while m >= 0 and buf[i, m] > v:
+                buf[i, m + 1] = buf[i, m]
+                m -= 1
+            buf[i, m + 1] = v
+
+
+@njit(cache=True, parallel=True)
+def _max_displacement2(x, x_ref, box):
+    """max_i |x_i − x_ref,i|² with the minimum image on periodic axes."""
+    n, d = x.shape
+    nblk = (n + 4095) // 4096
+    part = np.zeros(nblk)
+    for b in prange(nblk):
+        m = 0.0
+        for i in range(b * 4096, min(n, (b + 1) * 4096)):
+            s2 = 0.0
+            for a in range(d):
+                e = x[i, a] - x_ref[i, a]
+                if box[a] > 0.0:
+                    e -= box[a] * np.round(e / box[a])
+                s2 += e * e
+            m = max(m, s2)
+        part[b] = m
+    return part.max() if nblk > 0 else 0.0
 
 
 class NeighbourSearch:
     """Reusable cell-list neighbour search; buffers grow only when the pair count does.
 
     ``box`` gives the periodic length per axis (0 or None entries: not periodic).
+
+    With ``skin`` > 0 (a Verlet skin, a length) the cell search runs only now and then: it
+    records every particle's candidates closer than h + skin, and each build keeps those of
+    them now closer than h. The candidates are searched again when some particle has moved
+    more than skin/2 since (two particles then cannot have closed by more than the skin, so
+    no pair is missed), when the particle count changes, or when ``version`` changes (the
+    caller's count of reorderings of its particle arrays). Each row's candidates are sorted
+    by particle index, so the pairs are those of a fresh search in ascending j whenever the
+    candidates were found: a run resumed from a checkpoint (which searches afresh) repeats
+    the uninterrupted run bit for bit. Against a search at every build (whose rows are in
+    cell order) the sums are re-associated: results differ by round-off.
     """
 
-    def __init__(self, dim: int, h: float, box=None):
+    def __init__(self, dim: int, h: float, box=None, skin: float = 0.0):
         self.dim = dim
         self.h = float(h)
         self.box = normalise_box(box, dim)
+        if not (np.isfinite(skin) and skin >= 0.0):
+            raise ValueError(f"skin must be a finite length >= 0, got {skin}")
+        self.skin = float(skin)
+        short = [a for a in range(dim) if 0.0 < self.box[a] <= 2.0 * (self.h + self.skin)]
+        if short and self.skin > 0.0:
+            raise ValueError(
+                f"periodic length {self.box[short[0]]:g} along axis {short[0]} must exceed "
+                f"2 (h + skin) = {2 * (self.h + self.skin):g}; use a smaller skin"
+            )
         self._cap = 0
         self._n = -1
         self.width = BUFFER_WIDTH[dim]
         self._dimt = dim_tag(dim)
+        self._version = None  # the ``version`` the candidates were found at (skin only)
+        self.searches = 0  # cell searches run (with a skin: candidate searches)
 
     def _ensure(self, n: int):
         if n != self._n or self._buf.shape[1] != self.width:
@@ -391,7 +491,7 @@ class NeighbourSearch:
             self._buf = np.empty((n, self.width), dtype=np.int32)
             self._n = n
 
-    def _sweep(self, x, fill, nbr, dxp, fwp, ir2p, geom):
+    def _sweep(self, x, fill, nbr, dxp, fwp, ir2p, geom, radius=None):
         g = self._g
         _pair_pass(
             self._dimt,
@@ -403,7 +503,7 @@ class NeighbourSearch:
             g[1],
             g[2],
             self.box,
-            self.h,
+            self.h if radius is None else radius,
             fill,
             self._start,
             nbr,
@@ -414,14 +514,16 @@ class NeighbourSearch:
             geom,
         )
 
-    def _count(self, x: np.ndarray) -> int:
-        """Cell list, counting sweep (recording indices in the buffer), prefix sum; returns
-        the largest count of one particle."""
+    def _count(self, x: np.ndarray, radius: float | None = None) -> int:
+        """Cell list, counting sweep within ``radius`` (default h; recording indices in the
+        buffer), prefix sum; returns the largest count of one particle."""
         n = x.shape[0]
         if self._n < 0:
             self._buf = np.empty((0, self.width), dtype=np.int32)
         self._ensure(n)
-        lo, cs, nc, sub = _grid(x, self.h, self.box)
+        self.searches += 1
+        radius = self.h if radius is None else radius
+        lo, cs, nc, sub = _grid(x, radius, self.box)
         ncells = int(np.prod(nc))
         cell_start = np.empty(ncells + 1, dtype=np.int64)
         _cell_ids(x, lo, cs, nc, self.box, self._cell)
@@ -432,7 +534,7 @@ class NeighbourSearch:
         _gather_sorted(x, self._order, self.box, self._xs)
         d = self.dim
         none = np.empty((0, d))
-        self._sweep(x, False, np.empty(0, np.int32), none, np.empty(0), np.empty(0), none)
+        self._sweep(x, False, np.empty(0, np.int32), none, np.empty(0), np.empty(0), none, radius)
         most = int(start[1:].max()) if n else 0
         np.cumsum(start, out=start)
         return most
@@ -443,17 +545,31 @@ class NeighbourSearch:
         if most > self.width or self.width > 2 * most + 8:
             self.width = max(8, int(1.25 * most) + 4)
 
-    def build(self, x: np.ndarray, shift_geom: np.ndarray | None = None) -> NeighbourList:
+    def build(
+        self, x: np.ndarray, shift_geom: np.ndarray | None = None, version=None
+    ) -> NeighbourList:
         """Find all pairs closer than h among the rows of ``x`` (N, d). With ``shift_geom``
         (N, d), also store each particle's particle-shifting geometry r̄_i² Σ_j r_ij/r_ij³
-        (METHOD §8) while the pair distances are at hand."""
+        (METHOD §8) while the pair distances are at hand. ``version``: see the class
+        docstring (used only with a skin)."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         geom = np.empty((0, self.dim)) if shift_geom is None else shift_geom
         if geom.shape[0] not in (0, x.shape[0]):
             raise ValueError(f"shift_geom has {geom.shape[0]} rows, expected {x.shape[0]}")
+        if self.skin > 0.0:
+            return self._build_from_candidates(x, geom, version)
         most = self._count(x)
         start = self._start
         npairs = int(start[-1])
+        nbr, dxp, fwp, ir2p = self._pair_arrays(npairs)
+        args = (start, self._buf, nbr, dxp, fwp, ir2p, geom)
+        _store_from_buffer(self._dimt, x, self.box, self.h, *args)
+        if most > self.width:
+            self._sweep(x, True, nbr, dxp, fwp, ir2p, geom)  # rows that overflowed the buffer
+        self._adapt_width(most)
+        return NeighbourList(start, nbr, dxp, fwp, ir2p, self.h, self._order)
+
+    def _pair_arrays(self, npairs: int):
         if npairs > self._cap or self._cap == 0:  # also allocate when there are no pairs
             cap = int(npairs * 1.05) + 16  # pair counts drift by a few per cent at most
             self._nbr = np.empty(cap, dtype=np.int32)
@@ -461,13 +577,37 @@ class NeighbourSearch:
             self._fw = np.empty(cap)
             self._ir2 = np.empty(cap)
             self._cap = cap
-        nbr, dxp = self._nbr[:npairs], self._dx[:npairs]
-        fwp, ir2p = self._fw[:npairs], self._ir2[:npairs]
-        args = (start, self._buf, nbr, dxp, fwp, ir2p, geom)
-        _store_from_buffer(self._dimt, x, self.box, self.h, *args)
-        if most > self.width:
-            self._sweep(x, True, nbr, dxp, fwp, ir2p, geom)  # rows that overflowed the buffer
-        self._adapt_width(most)
+        return self._nbr[:npairs], self._dx[:npairs], self._fw[:npairs], self._ir2[:npairs]
+
+    def _stale(self, x: np.ndarray, version) -> bool:
+        if self._n != x.shape[0] or self._version != version or self._xref.shape != x.shape:
+            return True
+        half = 0.5 * self.skin
+        return _max_displacement2(x, self._xref, self.box) > half * half
+
+    def _build_from_candidates(self, x: np.ndarray, geom: np.ndarray, version) -> NeighbourList:
+        """`build` with a Verlet skin (class docstring)."""
+        if self._n < 0 or self._stale(x, version):
+            while True:
+                most = self._count(x, self.h + self.skin)
+                fits = most <= self.width
+                self._adapt_width(most)
+                if fits:  # every row's candidates are in the buffer
+                    break
+                self._ensure(x.shape[0])  # a wider buffer, and search again
+            self._ncand = np.diff(self._start).astype(np.int32)
+            _sort_rows(self._buf, self._ncand)
+            self._xref = x.copy()
+            self._version = version
+        start = self._start
+        start[0] = 0
+        _count_candidates(self._dimt, x, self.box, self.h, self._ncand, self._buf, start)
+        np.cumsum(start, out=start)
+        nbr, dxp, fwp, ir2p = self._pair_arrays(int(start[-1]))
+        _store_candidates(
+            self._dimt, x, self.box, self.h, self._ncand, self._buf, start, nbr, dxp, fwp, ir2p,
+            geom,
+        )  # fmt: skip
         return NeighbourList(start, nbr, dxp, fwp, ir2p, self.h, self._order)
 
 

@@ -22,13 +22,23 @@ from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
 from ..physics.shapes import rotate, to_body
 from . import kernels as K
-from .scans import max_norm
+from .scans import count_flagged, in_box, max_norm, reciprocal
 from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
 # loops over the pair list per step: correction 1 + 2 stages × (velocity 2, pressure 1,
 # rates 1); the neighbour search (which also sums the shifting geometry) comes on top
 PAIR_VISITS_PER_STEP = 9
+
+
+def search_skin(pr) -> float:
+    """The Verlet skin of the neighbour search (``numerics.neighbour_skin`` × h), or 0 where
+    a periodic length does not exceed 2 (h + skin), which the candidate search needs."""
+    skin = pr.neighbour_skin * pr.h
+    periodic = pr.box[pr.box > 0.0]
+    if periodic.size and periodic.min() <= 2.0 * (pr.h + skin):
+        return 0.0
+    return skin
 
 
 @njit(cache=True, parallel=True)
@@ -111,7 +121,9 @@ class Stepper:
         self.sys = system
         pr = system.params
         n, d, S = system.n, pr.dim, system.solids.n
-        self.search = NeighbourSearch(d, pr.h, pr.box if np.any(pr.box > 0) else None)
+        self.search = NeighbourSearch(
+            d, pr.h, pr.box if np.any(pr.box > 0) else None, search_skin(pr)
+        )
         self.tables = symmetric_tables(d)
         self.dimt = dim_tag(d)
         self.B = np.empty((n, d, d))
@@ -195,7 +207,7 @@ class Stepper:
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
 
-        np.divide(1.0, s.rho, out=self.inv_rho)
+        reciprocal(s.rho, self.inv_rho)
 
         def rates(lo, hi, modified, momentum):
             K.rates_kernel(
@@ -346,10 +358,7 @@ class Stepper:
             shp = sol.shapes[k]
             c = sol.center[k]
             reach = shp.bounding_radius + dmin
-            cand = np.nonzero(np.abs(x[:, 0] - c[0]) < reach)[0]
-            if cand.size == 0:
-                continue
-            cand = cand[np.abs(x[cand, 1] - c[1]) < reach]
+            cand = in_box(x, s.nf, np.ascontiguousarray(c, dtype=np.float64), reach)
             if cand.size == 0:
                 continue
             loc = to_body(x[cand], c, sol.angle[k])
@@ -380,7 +389,7 @@ class Stepper:
         tm = self.timer
         t0 = time.perf_counter()
         shifting = pr.shifting and pr.beta > 0.0
-        self.nl = nl = self.search.build(s.x, self.shift if shifting else None)
+        self.nl = nl = self.search.build(s.x, self.shift if shifting else None, s.sort_count)
         self.pairs_total += nl.n_pairs
         t0 = tm.add("neighbours", t0)
         nrho = n if pr.boundary == "static_ghost" else nf
@@ -471,5 +480,5 @@ class Stepper:
         self._solid_kinematics(True)
         self._keep_clear()
         s.eos(0, nrho, volume=True)
-        self.singular_count = int(np.count_nonzero(self.flag & (FLAG_B | FLAG_BHAT)))
+        self.singular_count = int(count_flagged(self.flag, FLAG_B | FLAG_BHAT))
         tm.add("update", t0)

@@ -85,3 +85,56 @@ def scan_fluid(n, v, rho, x, rho0, lower, upper, tol, walled):
             axis = a
             break
     return first_bad, best_i, best_v, axis, first_out
+
+
+@njit(cache=True, parallel=True)
+def in_box(x, n, center, reach):
+    """Indices i < n, in increasing order, with |x_ia − center_a| < reach on every axis:
+    the candidates of a per-body test (what ``np.nonzero`` of that mask returns)."""
+    d = x.shape[1]
+    nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
+    cnt = np.zeros(nblk + 1, np.int64)
+    for b in prange(nblk):
+        k = 0
+        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+            inside = True
+            for a in range(d):
+                inside = inside and abs(x[i, a] - center[a]) < reach
+            if inside:
+                k += 1
+        cnt[b + 1] = k
+    for b in range(nblk):
+        cnt[b + 1] += cnt[b]
+    out = np.empty(cnt[nblk], np.int64)
+    for b in prange(nblk):
+        k = cnt[b]
+        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+            inside = True
+            for a in range(d):
+                inside = inside and abs(x[i, a] - center[a]) < reach
+            if inside:
+                out[k] = i
+                k += 1
+    return out
+
+
+@njit(cache=True, parallel=True)
+def count_flagged(flag, mask):
+    """Number of entries of ``flag`` with any bit of ``mask`` set."""
+    n = flag.shape[0]
+    nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
+    part = np.zeros(nblk, np.int64)
+    for b in prange(nblk):
+        k = 0
+        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+            if flag[i] & mask:
+                k += 1
+        part[b] = k
+    return part.sum()
+
+
+@njit(cache=True, parallel=True)
+def reciprocal(a, out):
+    """out_i = 1/a_i (the bits of ``np.divide(1.0, a)``), in parallel."""
+    for i in prange(a.shape[0]):
+        out[i] = 1.0 / a[i]

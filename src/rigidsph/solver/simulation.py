@@ -482,6 +482,9 @@ class Simulation:
             "pair_interactions_per_second": st.pairs_total * PAIR_VISITS_PER_STEP / wt,
             "clearance_corrections": st.clearance_corrections,
             "singular_neighbourhoods_last_step": st.singular_count,
+            # cell searches of the neighbour search since this session started (with a
+            # Verlet skin, numerics.neighbour_skin, far fewer than the steps)
+            "cell_searches": st.search.searches,
             "phase_seconds": dict(st.timer.t),
             "dt_min": self.dt_min if self.step_count else None,
             "dt_max": self.dt_max if self.step_count else None,

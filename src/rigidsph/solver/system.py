@@ -66,6 +66,7 @@ class Params:
     contact_eps: float
     contact_k: float
     wall_pressure_solid_neighbours: bool = False
+    neighbour_skin: float = 0.0  # Verlet skin of the neighbour search, a fraction of h
 
     @property
     def nu(self) -> float:
@@ -87,6 +88,7 @@ class ParticleSystem:
             setattr(self, k, np.ascontiguousarray(arrays[k]))
         self.solids = solids
         self.n = self.x.shape[0]
+        self.sort_count = 0  # reorderings of the particle arrays (resort), for the search
 
     # ----------------------------------------------------------------- ordering
     def resort(self) -> None:
@@ -101,6 +103,7 @@ class ParticleSystem:
         for k in PARTICLE_ARRAYS:
             a = getattr(self, k)
             a[...] = a[perm]
+        self.sort_count += 1
 
     def arrays(self) -> dict:
         return {k: getattr(self, k) for k in PARTICLE_ARRAYS}
@@ -156,6 +159,7 @@ def _params_from_case(r: dict) -> Params:
         contact_eps=_contact_range(con, dx),
         contact_k=float(con.get("stiffness", 0.0)),
         wall_pressure_solid_neighbours=bool(num.get("wall_pressure_solid_neighbours", False)),
+        neighbour_skin=float(num.get("neighbour_skin", 0.0)),  # 0 in cases resolved before it
     )
 
 
