@@ -480,6 +480,8 @@ class NeighbourSearch:
         self.width = BUFFER_WIDTH[dim]
         self._dimt = dim_tag(dim)
         self._version = None  # the ``version`` the candidates were found at (skin only)
+        self._ncand = np.empty(0, dtype=np.int32)  # candidates per particle (skin only)
+        self._xref = np.empty((0, dim))  # positions at the last candidate search (skin only)
         self.searches = 0  # cell searches run (with a skin: candidate searches)
 
     def _ensure(self, n: int):
@@ -581,13 +583,13 @@ class NeighbourSearch:
 
     def _stale(self, x: np.ndarray, version) -> bool:
         if self._n != x.shape[0] or self._version != version or self._xref.shape != x.shape:
-            return True
+            return True  # (also before the first search: _xref has no rows)
         half = 0.5 * self.skin
         return _max_displacement2(x, self._xref, self.box) > half * half
 
     def _build_from_candidates(self, x: np.ndarray, geom: np.ndarray, version) -> NeighbourList:
         """`build` with a Verlet skin (class docstring)."""
-        if self._n < 0 or self._stale(x, version):
+        if self._stale(x, version):
             while True:
                 most = self._count(x, self.h + self.skin)
                 fits = most <= self.width
@@ -595,9 +597,12 @@ class NeighbourSearch:
                 if fits:  # every row's candidates are in the buffer
                     break
                 self._ensure(x.shape[0])  # a wider buffer, and search again
-            self._ncand = np.diff(self._start).astype(np.int32)
+            if self._ncand.shape[0] != x.shape[0]:  # reused from search to search
+                self._ncand = np.empty(x.shape[0], dtype=np.int32)
+                self._xref = np.empty_like(x)
+            np.subtract(self._start[1:], self._start[:-1], out=self._ncand, casting="same_kind")
             _sort_rows(self._buf, self._ncand)
-            self._xref = x.copy()
+            self._xref[...] = x
             self._version = version
         start = self._start
         start[0] = 0
