@@ -921,3 +921,60 @@ def test_threads_give_identical_results(dim):
         numba.set_num_threads(1)
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)
+
+
+# ===================================================================== buffers between calls
+def test_calls_reusing_the_pair_buffers_give_the_results_of_fresh_ones():
+    """The operator functions keep each thread's pair buffers between calls. A call after
+    others on different clouds, spacings, dimensions and periodic boxes gives bit for bit what
+    it gives with fresh buffers, in any thread; release_buffers frees them."""
+    import threading
+
+    from rigidsph import operators as ops
+
+    def cloud(m, dim, seed):
+        rng = np.random.default_rng([seed, dim])
+        d = 1.0 / m
+        g = (np.arange(m) + 0.5) * d
+        x = np.stack(np.meshgrid(*([g] * dim), indexing="ij"), -1).reshape(-1, dim)
+        x = x + rng.uniform(-0.2, 0.2, x.shape) * d
+        f = np.sin(3 * x[:, 0]) + x[:, -1] ** 2
+        return x, np.full(len(x), d**dim), f, 2.6 * d
+
+    calls = [
+        (cloud(30, 2, 1), None),
+        (cloud(12, 3, 2), None),
+        (cloud(40, 2, 3), [1.0, 0.0]),
+        (cloud(20, 2, 4), None),
+    ]
+
+    def run(c):
+        (x, vol, f, h), box = c
+        return ops.derivatives(x, vol, f, h, box=box)
+
+    fresh = []
+    for c in calls:
+        ops.release_buffers()
+        fresh.append(run(c))
+    ops.release_buffers()
+    for _ in range(2):  # in sequence, buffers kept
+        for c, ref in zip(calls, fresh, strict=True):
+            got = run(c)
+            assert all(np.array_equal(a, b) for a, b in zip(got, ref, strict=True))
+    kept = ops._local.search  # the last call's (2-D) search ...
+    run(calls[0])
+    assert kept is not None and ops._local.search is kept  # ... is the next 2-D call's
+    out = [None] * len(calls)
+
+    def worker(k):
+        out[k] = run(calls[k])
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(len(calls))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for got, ref in zip(out, fresh, strict=True):
+        assert all(np.array_equal(a, b) for a, b in zip(got, ref, strict=True))
+    ops.release_buffers()
+    assert getattr(ops._local, "search", None) is None
