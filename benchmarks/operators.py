@@ -18,10 +18,7 @@ of ``--repeat`` runs:
 * ``fused`` — derivatives_kernel: B, B̂, gradient and Laplacian in one sweep over the pairs
   (what ``rigidsph.operators.derivatives`` runs; reported beside the sum of the separate ones)
 * ``api``  — the public call ``rigidsph.operators.derivatives(x, vol, f, h)`` end to end
-  (input checks, cell sort and copies, neighbour search, fused sweep, results unsorted), as
-  a program calling it repeatedly sees it: the calls reuse the thread's pair buffers
-  (``rigidsph.operators.release_buffers``); ``api1`` is the same call after releasing them,
-  as a first call sees it
+  (input checks, cell sort and copies, neighbour search, fused sweep, results unsorted)
 
 Rates: pair interactions per second = pairs × passes / time; particle-passes per second =
 N × passes / time. The "total" row uses the sums (time of one neighbour search + one B/B̂ +
@@ -134,12 +131,8 @@ def bench_one(size: float, dim: int, repeat: int, k: int, jitter: float) -> dict
     def api():
         operators.derivatives(x, vol, f, h)
 
-    def api1():
-        operators.release_buffers()
-        operators.derivatives(x, vol, f, h)
-
     for name, fn in zip(
-        PHASES + ("fused", "api", "api1"), (nbr, corr, grad, lapl, fused, api, api1), strict=True
+        PHASES + ("fused", "api"), (nbr, corr, grad, lapl, fused, api), strict=True
     ):
         t0 = time.perf_counter()
         fn()  # warm-up: compile or load from the cache, touch the memory
@@ -176,8 +169,7 @@ def run_worker(sizes, dim: int, repeat: int, k: int, jitter: float) -> list[dict
 def print_table(rows: list[dict]) -> None:
     head = (
         f"{'N':>9} {'d':>1} {'thr':>3} {'pairs/N':>7} | {'nbr':>8} {'B+B^':>8} {'grad':>8} "
-        f"{'lap':>8} {'total':>8} | {'fused':>8} {'nbr+fus':>8} {'api':>8} {'api1':>8} | "
-        f"{'Mpair/s':>8} "
+        f"{'lap':>8} {'total':>8} | {'fused':>8} {'nbr+fus':>8} {'api':>8} | {'Mpair/s':>8} "
         f"{'Mpart/s':>8} "
         "| per phase Mpair/s (nbr corr grad lap)"
     )
@@ -189,8 +181,7 @@ def print_table(rows: list[dict]) -> None:
         print(
             f"{r['n']:>9d} {r['dim']:>1d} {r['threads']:>3d} {r['pairs_per_particle']:>7.1f} | "
             f"{times} {r['t_total'] * 1e3:7.1f}m | {r['t_fused'] * 1e3:7.1f}m "
-            f"{r['t_total_fused'] * 1e3:7.1f}m {r['t_api'] * 1e3:7.1f}m "
-            f"{r['t_api1'] * 1e3:7.1f}m | "
+            f"{r['t_total_fused'] * 1e3:7.1f}m {r['t_api'] * 1e3:7.1f}m | "
             f"{r['pair_rate_total'] / 1e6:8.1f} "
             f"{r['particle_rate_total'] / 1e6:8.2f} | {rates}"
         )

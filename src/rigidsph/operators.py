@@ -13,15 +13,9 @@ kernel support radius (the solver uses h = 2.6 δ), ``box`` the periodic length 
 (None: no periodic axis; 0 entries: that axis is not periodic). The solver calls the same
 Numba kernels. A particle whose neighbourhood cannot determine B or B̂ raises
 :class:`SingularNeighbourhoodError` (it lists the particles), never a silent NaN.
-
-Each thread keeps the neighbour-pair buffers of its last call for the next one (fresh
-buffers of that size cost more to fault in than the search itself); `release_buffers`
-frees them.
 """
 
 from __future__ import annotations
-
-import threading
 
 import numpy as np
 
@@ -34,7 +28,7 @@ from .numerics.consistent import (
     laplacian_kernel,
 )
 from .numerics.dims import dim_tag
-from .numerics.neighbours import NeighbourList, NeighbourSearch, cell_sort_order, normalise_box
+from .numerics.neighbours import NeighbourList, cell_sort_order, find_neighbours
 from .numerics.tensors import symmetric_tables
 
 __all__ = [
@@ -44,30 +38,7 @@ __all__ = [
     "divergence",
     "gradient",
     "laplacian",
-    "release_buffers",
 ]
-
-_local = threading.local()
-
-
-def _search(d: int, h: float, box) -> NeighbourSearch:
-    """The calling thread's neighbour search, kept from call to call so that its pair
-    buffers are reused instead of allocated (and faulted in page by page) anew: at 160 000
-    particles in 2-D they hold ≈ 135 MB. `release_buffers` frees them."""
-    s = getattr(_local, "search", None)
-    if s is None or s.dim != d:
-        s = NeighbourSearch(d, h, box)
-        _local.search = s
-    else:
-        s.h = float(h)
-        s.box = normalise_box(box, d)
-    return s
-
-
-def release_buffers() -> None:
-    """Free the neighbour-pair buffers that the operator functions keep for the calling
-    thread between calls (the next call allocates them again)."""
-    _local.search = None
 
 
 class SingularNeighbourhoodError(ValueError):
@@ -103,7 +74,7 @@ class _Prepared:
         self.order = cell_sort_order(x, h, box)
         self.xs = np.ascontiguousarray(x[self.order])
         self.vol = np.ascontiguousarray(volume[self.order])
-        self.nl: NeighbourList = _search(d, h, box).build(self.xs)
+        self.nl: NeighbourList = find_neighbours(self.xs, h, box)
         self.B = np.empty((n, d, d))
         self.Bhat = np.empty((n, d, d))
         self.flag = np.zeros(n, dtype=np.int8)
