@@ -623,8 +623,18 @@ def main(argv=None) -> int:
         "contact law of before session 3, is kept in runs/old/C_4000_oldcontact).",
         "* `python validation/paper_cases.py run A --dx 6.666666666666667e-05 --threads 1` → "
         "`runs/paper/A_15000` (271 362 particles, ≈ 48 000 steps to 0.8 s, ≈ 1.3e10 "
-        "particle-steps: ≈ 4 h on one core), **in progress**: interrupted at the end of the "
-        "session (checkpoint written) and continued by the same command in the next.",
+        "particle-steps: ≈ 4 h on one core), interrupted at the end of the session at "
+        "t = 0.218 s (checkpoint written).",
+        "",
+        "Session 5:",
+        "",
+        "* The same command with `--threads 2` resumed `runs/paper/A_15000` from its checkpoint "
+        "(from a worktree at commit `6330e63`, session 4's code; later commits change results "
+        "by round-off at most, docs/performance.md) and took it from t = 0.218 s to 0.666 s, "
+        "interrupted at 0.333 s and 0.441 s for minutes of performance measurements and at "
+        "0.666 s for this report (the 0.64 s pressure field is in hand, and every figure of the "
+        "table covers t ≤ 0.65 s); it goes on to 0.8 s from the same checkpoint. Its wall time "
+        "adds the sessions' (one and two threads, often beside other work).",
         "",
         "**Not run (compute):** case B is at D/δ = 16, not the paper's 25 (δ = 8e-5 m: "
         "≈ 190 000 particles, ≈ 2 h on one core).",
