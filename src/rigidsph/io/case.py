@@ -958,7 +958,7 @@ def _resolve_numerics(data: dict) -> dict:
             "fraction of h",
             ge=0.0,
             le=1.0,
-        ),  # fmt: skip
+        ),
         "wall_pressure_solid_neighbours": _as_bool(
             t.raw("wall_pressure_solid_neighbours", False), t.key("wall_pressure_solid_neighbours")
         ),
