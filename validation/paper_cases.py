@@ -632,9 +632,8 @@ def main(argv=None) -> int:
         "(from a worktree at commit `6330e63`, session 4's code; later commits change results "
         "by round-off at most, docs/performance.md) and took it from t = 0.218 s to 0.666 s, "
         "interrupted at 0.333 s and 0.441 s for minutes of performance measurements and at "
-        "0.666 s for this report (the 0.64 s pressure field is in hand, and every figure of the "
-        "table covers t ≤ 0.65 s); it goes on to 0.8 s from the same checkpoint. Its wall time "
-        "adds the sessions' (one and two threads, often beside other work).",
+        "0.666 s for a first report, then resumed to t = 0.8 s. Its wall time adds the "
+        "sessions' (one and two threads, often beside other work).",
         "",
         "**Not run (compute):** case B is at D/δ = 16, not the paper's 25 (δ = 8e-5 m: "
         "≈ 190 000 particles, ≈ 2 h on one core).",
