@@ -19,6 +19,24 @@ import numpy as np
 from rigidsph.io.output import read_bodies_csv
 
 
+def differences(ha: dict, hb: dict, until: float, at: float = 0.235) -> dict:
+    """Largest |Δv_y| and |Δ position| of one body over t ≤ ``until`` (``hb``'s output times,
+    ``ha`` interpolated linearly), and the relative difference (%) of v_y at ``at``."""
+    t = hb["time"][hb["time"] <= until + 1e-12]
+    dv = np.abs(np.interp(t, ha["time"], ha["vy"]) - hb["vy"][: t.size])
+    dpos = np.hypot(
+        np.interp(t, ha["time"], ha["x"]) - hb["x"][: t.size],
+        np.interp(t, ha["time"], ha["y"]) - hb["y"][: t.size],
+    )
+    va = np.interp(at, ha["time"], ha["vy"])
+    vb = np.interp(at, hb["time"], hb["vy"])
+    return {
+        "max_dvy": float(dv.max()),
+        "max_dpos": float(dpos.max()),
+        "rel_v_at": float(100 * (vb / va - 1)),
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -37,18 +55,10 @@ def main(argv=None) -> int:
             f"dt {i['dt_min']:.3g}..{i['dt_max']:.3g} s, wall {i['wall_time_s'] / 60:.1f} min, "
             f"v_y({a.at}) = {np.interp(a.at, h['time'], h['vy']):.5f} m/s"
         )
-    ha, hb = hist
-    t = hb["time"][hb["time"] <= until + 1e-12]
-    dv = np.abs(np.interp(t, ha["time"], ha["vy"]) - hb["vy"][: t.size])
-    dpos = np.hypot(
-        np.interp(t, ha["time"], ha["x"]) - hb["x"][: t.size],
-        np.interp(t, ha["time"], ha["y"]) - hb["y"][: t.size],
-    )
-    va = np.interp(a.at, ha["time"], ha["vy"])
-    vb = np.interp(a.at, hb["time"], hb["vy"])
+    diff = differences(*hist, until=until, at=a.at)
     print(
-        f"t <= {until:g} s: max |dv_y| = {dv.max():.2e} m/s, max |d position| = "
-        f"{dpos.max():.2e} m; v_y({a.at}) differs by {100 * (vb / va - 1):+.3f} %"
+        f"t <= {until:g} s: max |dv_y| = {diff['max_dvy']:.2e} m/s, max |d position| = "
+        f"{diff['max_dpos']:.2e} m; v_y({a.at}) differs by {diff['rel_v_at']:+.3f} %"
     )
     return 0
 

@@ -1,19 +1,26 @@
 """Runs and reports the paper's three cases (METHOD.md §9) against the published results.
 
     python validation/paper_cases.py run  A --dx 2.5e-4 1.6666666666666666e-4 1e-4 [--ghost 1e-4]
-    python validation/paper_cases.py run  B1 | B | C [--dx ...] [--end T]
+    python validation/paper_cases.py run  B1 | B | C [--dx ...] [--end T] [--mu MU] [--cfl A]
+                                          [--seed S]
     python validation/paper_cases.py report         # tables + PNGs into docs/validation/
+    python validation/paper_cases.py events RUN...  # case B's events of any run folders
 
-``run`` executes ``rigidsph run`` for each resolution into ``runs/paper/<case>_<dx>`` (a
-finished run is not repeated; an interrupted one is resumed). ``report`` reads those runs
-and writes ``docs/validation/paper_*.png`` and ``docs/validation/paper_cases.md`` (the
-section included in docs/validation.md), every number with the run folder it came from.
+``run`` executes ``rigidsph run`` for each resolution into ``runs/paper/<case>_<1/dx>``, with
+``_ghost``, ``_mu<MU>``, ``_cfl<A>`` and ``_seed<S>`` appended for the static-ghost boundary, a
+viscosity override, a time-step factor α other than the cases' 0.25 and another jitter seed
+(a finished run is not repeated; an interrupted one is resumed). Runs at another α are
+compared with their α = 0.25 sibling; those and the runs with another seed are kept out of
+case A's convergence series. ``report`` reads the runs and writes ``docs/validation/paper_*.png``
+and ``docs/validation/paper_cases.md`` (the section included in docs/validation.md), every
+number with the run folder it came from.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -66,8 +73,21 @@ V_TERMINAL = 0.0554
 CASES = {"A": "single_disk.toml", "B": "dkt.toml", "C": "obstacle.toml", "B1": "dkt.toml"}
 
 
-def run_folder(case: str, dx: float, ghost: bool = False, mu: float | None = None) -> Path:
-    tag = f"{case}_{1 / dx:.0f}" + ("_ghost" if ghost else "") + (f"_mu{mu:g}" if mu else "")
+def run_folder(
+    case: str,
+    dx: float,
+    ghost: bool = False,
+    mu: float | None = None,
+    cfl: float | None = None,
+    seed: int | None = None,
+) -> Path:
+    tag = (
+        f"{case}_{1 / dx:.0f}"
+        + ("_ghost" if ghost else "")
+        + (f"_mu{mu:g}" if mu else "")
+        + (f"_cfl{cfl:g}" if cfl else "")
+        + (f"_seed{seed}" if seed is not None else "")
+    )
     return RUNS / tag
 
 
@@ -78,14 +98,20 @@ def do_run(
     ghost: bool,
     threads: int | None,
     mu: float | None = None,
+    cfl: float | None = None,
+    seed: int | None = None,
 ) -> None:
-    out = run_folder(case, dx, ghost, mu)
+    out = run_folder(case, dx, ghost, mu, cfl, seed)
     cmd = [sys.executable, "-m", "rigidsph.cli"]
     sets = [f"resolution.dx={dx!r}"]
     if mu is not None:  # case B's garbled viscosity (METHOD §9): try the value the seed shows
         sets.append(f"fluid.viscosity={mu!r}")
     if end is not None:
         sets.append(f"time.end={end!r}")
+    if cfl is not None:  # the time-step factor α of METHOD §8 (default 0.25; the seed's 0.5)
+        sets.append(f"time.cfl={cfl!r}")
+    if seed is not None:  # another jitter of the initial lattice: a perturbation of the run
+        sets.append(f"numerics.seed={seed}")
     if ghost:
         sets.append("numerics.boundary=static_ghost")
     if case == "B1":  # case B's disk alone: is rho_s = 1100, mu = 1e-3 consistent with 0.048?
@@ -176,6 +202,51 @@ def _contact_eps(info: dict) -> float:
     return dist if dist > 0 else float(con["range"]) * info["case"]["resolution"]["dx"]
 
 
+DEFAULT_CFL = 0.25  # the cases' time-step factor α (METHOD §8); other values tag the folder
+
+
+def _cfl(info: dict) -> float:
+    return float(info["case"]["time"]["cfl"])
+
+
+def _cfl_sibling(out: Path) -> Path | None:
+    """The run that differs from ``out`` only by the time-step factor (``..._cfl0.5`` →
+    ``...``), if ``out`` is such a run and the sibling exists."""
+    m = re.fullmatch(r"(.+)_cfl[0-9.e+-]+", out.name)  # (not a run that also changes the seed)
+    if m is None:
+        return None
+    sib = out.with_name(m.group(1))
+    return sib if (sib / "run.json").exists() else None
+
+
+def _alpha_line(out: Path, hist: dict, info: dict, bodies: list[str], untils: list[float]) -> str:
+    """One sentence comparing a run at α ≠ 0.25 with its α = 0.25 sibling: the bodies' largest
+    |Δv_y| over t ≤ each of ``untils`` (compare_runs.differences), steps and wall times."""
+    from compare_runs import differences
+
+    sib = _cfl_sibling(out)
+    if sib is None:
+        return ""
+    hs, si = _load(sib)
+    last = min(hist[bodies[0]]["time"][-1], hs[bodies[0]]["time"][-1])
+    spans = []
+    for until in sorted({min(u, last) for u in untils}):
+        difs = [differences(hs[b], hist[b], until)["max_dvy"] for b in bodies]
+        each = (
+            ", ".join(f"{d:.1e} m/s (`{b}`)" for d, b in zip(difs, bodies, strict=True))
+            if len(bodies) > 1
+            else f"{difs[0]:.1e} m/s"
+        )
+        spans.append(f"{each} over t ≤ {until:.3g} s")
+    return (
+        f"Time step: `{out.relative_to(ROOT)}` (α = {_cfl(info):g}, {info['steps']} steps, "
+        f"{info['wall_time_s'] / 60:.1f} min) against `{sib.relative_to(ROOT)}` (α = "
+        f"{_cfl(si):g}, {si['steps']} steps, {si['wall_time_s'] / 60:.1f} min): v_y differs by "
+        f"at most {' and '.join(spans)} (`python validation/compare_runs.py "
+        f"{sib.relative_to(ROOT)} {out.relative_to(ROOT)} --until T`)."
+    )
+
+
 def _status(info: dict) -> str:
     """finished | interrupted | failed (runs from before run.json had "status": a run that
     ended short of its end time failed)."""
@@ -215,11 +286,12 @@ def report_a(lines: list[str]) -> None:
         "Parameters: METHOD §9 A (`cases/single_disk.toml`). Reference: Glowinski's "
         "v(t) as re-plotted in the paper; terminal velocity 0.0554 m/s.",
         "",
-        "| run | δ (m) | D/δ | method | particles | v(0.235 s) (m/s) | error vs ref | "
+        "| run | δ (m) | D/δ | method | α | particles | v(0.235 s) (m/s) | error vs ref | "
         "v_terminal (m/s) | error vs 0.0554 | t₉₅ (s) | RMS error vs curve (t ≤ 0.65 s) | "
         "contact ε (m) | closest to the bottom (δ) | wall time |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    alpha_lines: list[str] = []
     for out in runs:
         hist, info = _load(out)
         d = hist["disk"]
@@ -250,19 +322,27 @@ def report_a(lines: list[str]) -> None:
             if t[-1] >= REF_T[tm].max()  # the run covers the reference points it is scored on
             else float("nan")
         )
-        if np.isfinite(vterm) and bnd in ("single_layer", "static_ghost"):
+        # the series compared share one α and the case's seed
+        default_dt = _cfl(info) == DEFAULT_CFL and "_seed" not in out.name
+        if np.isfinite(vterm) and bnd in ("single_layer", "static_ghost") and default_dt:
             res[(round(dx, 12), method)] = 100 * (vterm / V_TERMINAL - 1)
-        if bnd == "single_layer" and np.isfinite(vterm):
+        if bnd == "single_layer" and np.isfinite(vterm) and default_dt:
             conv.append((dx, 100 * (v235 / -0.0535 - 1), 100 * (vterm / V_TERMINAL - 1), rms))
         lines.append(
             f"| `{out.relative_to(ROOT)}` | {dx:.4g} | {0.0025 / dx:.0f} | {method} | "
-            f"{info['particles']} | {_num(v235, '.5f')} | "
+            f"{_cfl(info):g} | {info['particles']} | {_num(v235, '.5f')} | "
             f"{_num(100 * (v235 / -0.0535 - 1), '+.2f', ' %')} | "
             f"{_num(vterm, '.5f')} | {_num(100 * (vterm / V_TERMINAL - 1), '+.2f', ' %')} | "
             f"{_num(t95, '.3f')} | "
             f"{_num(rms, '.2e')} | {_contact_eps(info):.3g}{_resumed_note(info)} | "
             f"{(d['y'].min() - 0.00125) / dx:.1f} | {info['wall_time_s'] / 60:.1f} min |"
         )
+        if not default_dt:
+            # the terminal window (t ≤ 0.6 s) and the whole run, the approach to the wall included
+            line = _alpha_line(out, hist, info, ["disk"], [0.6, 0.8])
+            if line:
+                alpha_lines.append(line)
+            continue  # the plots show the α = 0.25 series
         ax.plot(
             t, vy, label=f"rigidsph δ = 1/{1 / dx:.0f} m ({info['case']['numerics']['boundary']})"
         )
@@ -300,6 +380,8 @@ def report_a(lines: list[str]) -> None:
             + ("decreases monotonically" if mono else "does **not** decrease monotonically")
             + " as δ shrinks.",
         ]
+    for line in alpha_lines:
+        lines += ["", line]
     for (dxr, m), err in sorted(res.items()):
         if m == "static_ghost" and (dxr, "single_layer") in res:
             lines += [
@@ -326,6 +408,56 @@ def report_a(lines: list[str]) -> None:
     for png in sorted(DOCS.glob("paper_A_pressure_*.png")):
         lines.append(f"![case A pressure](validation/{png.name})")
     lines.append("")
+
+
+def b_events(hist: dict, info: dict) -> dict:
+    """Case B's events from the bodies' histories: the surface gap (m) over time, the peak
+    settling speed of either disk and its index, the indices where the gap is below the
+    contact range ε (kissing), the minimum gap's index, and where the disks have swapped
+    (the upper one below the lower: tumbling)."""
+    lo, up = hist["lower"], hist["upper"]
+    gap = np.hypot(lo["x"] - up["x"], lo["y"] - up["y"]) - 0.002
+    speed = np.maximum(-lo["vy"], -up["vy"])
+    eps = _contact_eps(info)
+    return {
+        "gap": gap,
+        "k_min_gap": int(np.argmin(gap)),
+        "peak": float(speed.max()),
+        "k_peak": int(np.argmax(speed)),
+        "eps": eps,
+        "touch": np.nonzero(gap < eps)[0],
+        "swap": np.nonzero(up["y"] < lo["y"])[0],
+    }
+
+
+B_TABLE_HEAD = [
+    "| run | D/δ | μ (Pa·s) | α | jitter seed | reached | peak settling speed (m/s) at t (s) "
+    "| kissing: gap < ε from (s) | minimum gap (m) at t (s) | disks swap (s) | wall time |",
+    "|---|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def _b_row(out: Path) -> str:
+    """One row of the case-B table (`B_TABLE_HEAD`) for the run folder ``out``."""
+    hist, info = _load(out)
+    ev = b_events(hist, info)
+    t = hist["lower"]["time"]
+    cs = info["case"]
+    name = out.resolve().relative_to(ROOT) if out.resolve().is_relative_to(ROOT) else out
+    return (
+        f"| `{name}` | {0.002 / cs['resolution']['dx']:.0f} | "
+        f"{cs['fluid']['viscosity']:g} | {_cfl(info):g} | {cs['numerics']['seed']} | "
+        f"{info['time']:.3f} s | {ev['peak']:.4f} at {t[ev['k_peak']]:.3f} | "
+        + (f"{t[ev['touch'][0]]:.3f}" if ev["touch"].size else "never")
+        + f" | {ev['gap'][ev['k_min_gap']]:.2e} at {t[ev['k_min_gap']]:.3f} | "
+        + (f"{t[ev['swap'][0]]:.3f}" if ev["swap"].size else "not within the run")
+        + f" | {info['wall_time_s'] / 60:.1f} min |"
+    )
+
+
+def print_events(runs: list[Path]) -> None:
+    """``events``: the case-B table of `report_b` for any run folders."""
+    print("\n".join(B_TABLE_HEAD + [_b_row(out) for out in runs]))
 
 
 def report_b(lines: list[str]) -> None:
@@ -378,19 +510,22 @@ def report_b(lines: list[str]) -> None:
                 f"{2e-3 * vy[-1] / nu:.0f} (the wake of a cylinder becomes unsteady near 47)."
             )
         lines.append("")
-    for out in sorted(RUNS.glob("B_*")):
-        if not (out / "run.json").exists():
-            continue
+    pairs = [out for out in sorted(RUNS.glob("B_*")) if (out / "run.json").exists()]
+    if pairs:
+        lines += ["### Case B — all runs", ""] + B_TABLE_HEAD + [_b_row(out) for out in pairs]
+        lines += [
+            "",
+            "The paper: peak ≈ 0.048 m/s, kissing from ≈ 0.3 s, tumbling between "
+            "≈ 0.75 and 0.95 s.",
+            "",
+        ]
+    for out in pairs:
         hist, info = _load(out)
+        ev = b_events(hist, info)
         lo, up = hist["lower"], hist["upper"]
         t = lo["time"]
-        gap = np.hypot(lo["x"] - up["x"], lo["y"] - up["y"]) - 0.002
-        k = int(np.argmin(gap))
-        swap = np.nonzero(up["y"] < lo["y"])[0]
-        vmax = float(max(-lo["vy"].min(), -up["vy"].min()))
-        kv = int(np.argmax(np.maximum(-lo["vy"], -up["vy"])))
-        eps = _contact_eps(info)
-        touch = np.nonzero(gap < eps)[0]
+        k, kv, eps = ev["k_min_gap"], ev["k_peak"], ev["eps"]
+        gap, vmax, touch, swap = ev["gap"], ev["peak"], ev["touch"], ev["swap"]
         end = info["case"]["time"]["end"]
         stop_note = (
             f" **The run ended at t = {info['time']:.3f} s** (of {end} s; unstable or "
@@ -404,7 +539,8 @@ def report_b(lines: list[str]) -> None:
             "",
             f"δ = {info['case']['resolution']['dx']:.4g} m (D/δ = "
             f"{0.002 / info['case']['resolution']['dx']:.0f}), μ = "
-            f"{info['case']['fluid']['viscosity']:g} Pa·s, {info['particles']} particles, "
+            f"{info['case']['fluid']['viscosity']:g} Pa·s, time-step factor α = "
+            f"{_cfl(info):g}, {info['particles']} particles, {info['steps']} steps, "
             f"wall time {info['wall_time_s'] / 60:.1f} min, clearance safeguard "
             f"{info.get('clearance_corrections', 0)} times.{stop_note}",
             "",
@@ -419,6 +555,9 @@ def report_b(lines: list[str]) -> None:
             "between ≈ 0.75 and 0.95 s |",
             "",
         ]
+        if _cfl_sibling(out) is not None:  # until the first touch: later, tumbling amplifies
+            kiss = t[touch[0]] if touch.size else t[-1]
+            lines += [_alpha_line(out, hist, info, ["lower", "upper"], [kiss, end]), ""]
         fig, axs = plt.subplots(2, 2, figsize=(8, 5.5), sharex=True)
         for d, nm in ((lo, "lower (leading)"), (up, "upper (trailing)")):
             for ax, key in zip(axs.ravel(), ("x", "y", "vx", "vy"), strict=True):
@@ -541,15 +680,32 @@ def main(argv=None) -> int:
     r.add_argument(
         "--mu", type=float, help="fluid viscosity override (Pa s); the run folder gets _mu<value>"
     )
+    r.add_argument(
+        "--cfl",
+        type=float,
+        help="time-step factor α (METHOD §8; default: the case's 0.25); the run folder gets "
+        "_cfl<value>",
+    )
+    r.add_argument(
+        "--seed",
+        type=int,
+        help="seed of the initial lattice's jitter (default: the case's); the run folder gets "
+        "_seed<value>",
+    )
     sub.add_parser("report")
+    e = sub.add_parser("events", help="case B's events (peak speed, kissing, tumbling) of runs")
+    e.add_argument("runs", type=Path, nargs="+")
     a = ap.parse_args(argv)
     if a.cmd == "run":
         defaults = {"A": [2.5e-4], "B": [2e-4], "B1": [2e-4], "C": [2.5e-4]}
         single = a.dx if a.dx is not None else ([] if a.ghost else defaults[a.case])
         for dx in single:
-            do_run(a.case, dx, a.end, False, a.threads, a.mu)
+            do_run(a.case, dx, a.end, False, a.threads, a.mu, a.cfl, a.seed)
         for dx in a.ghost:
-            do_run(a.case, dx, a.end, True, a.threads, a.mu)
+            do_run(a.case, dx, a.end, True, a.threads, a.mu, a.cfl, a.seed)
+        return 0
+    if a.cmd == "events":
+        print_events(a.runs)
         return 0
     DOCS.mkdir(parents=True, exist_ok=True)
     lines = [
@@ -635,8 +791,29 @@ def main(argv=None) -> int:
         "0.666 s for a first report, then resumed to t = 0.8 s. Its wall time adds the "
         "sessions' (one and two threads, often beside other work).",
         "",
-        "**Not run (compute):** case B is at D/δ = 16, not the paper's 25 (δ = 8e-5 m: "
-        "≈ 190 000 particles, ≈ 2 h on one core).",
+        "Session 6 (from a worktree at commit `14eb1b0`):",
+        "",
+        "* `rigidsph run cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 "
+        "--threads 2 --out runs/explore/A_10000_cfl05`, on both cores at rest, then renamed "
+        "`runs/paper/A_10000_cfl0.5` (the folder that `python validation/paper_cases.py run A "
+        "--dx 1e-4 --cfl 0.5 --threads 2` writes): case A at the paper's resolution with the "
+        "paper's time-step factor α = 0.5 (METHOD §8), for the time-step check below and the "
+        "wall time of docs/performance.md.",
+        "* `python validation/paper_cases.py run B --dx 1.25e-4 --mu 0.005 --end 1.2 --cfl 0.5 "
+        "--threads 1` → `runs/paper/B_8000_mu0.005_cfl0.5`: the time-step check in case B, at "
+        "D/δ = 16, beside the next run.",
+        "* `python validation/paper_cases.py run B --dx 8e-5 --mu 0.005 --end 1.2 --cfl 0.5` → "
+        "`runs/paper/B_12500_mu0.005_cfl0.5`: **case B at the paper's resolution** "
+        "(D/δ = 25), with α = 0.5 (α = 0.25 would have taken ≈ 2 h on both cores). It ran on "
+        "one thread beside the other case-B runs and on two threads alone, interrupted "
+        "(checkpoint) and resumed with the same command and `--threads 1` or `--threads 2` "
+        "when the thread count changed; its wall time adds the parts.",
+        "* `rigidsph run cases/dkt.toml --set resolution.dx=1.25e-4 --set fluid.viscosity=0.005 "
+        "--set time.end=1.2 --set time.cfl=0.5 --set numerics.seed=2 --threads 1 --out "
+        "runs/explore/B_8000_mu0.005_cfl0.5_seed2`: the D/δ = 16, α = 0.5 run with another "
+        "seed of the initial lattice's jitter, to tell how sensitive the tumbling time is to "
+        "a perturbation that has nothing to do with the time step (case B, below; `python "
+        "validation/paper_cases.py events RUN...` prints its events).",
         "",
     ]
     report_a(lines)
