@@ -96,3 +96,29 @@ def test_differences_known_offset(scripts):
     # ``until`` restricts the window: before 0.1 s only the first 11 outputs count
     b2 = _disk(t, a["x"], a["y"], np.where(t > 0.1 + 1e-9, vy + 1e-3, vy + 1e-6))
     assert cr.differences(a, b2, until=0.1)["max_dvy"] == pytest.approx(1e-6, rel=1e-9)
+
+
+def test_b_events_tumbling_growth(scripts):
+    """A lateral offset growing as 1e-5 m · e^{(t − 0.3 s)/0.08 s} while the disks touch (up to
+    1.5 mm, beyond the fitted range): the fit returns the e-folding time 0.08 s (exact for an
+    exponential, to round-off), and the offset at the first kissing output."""
+    pc, _ = scripts
+    t = np.linspace(0.0, 1.0, 201)  # outputs every 5 ms
+    lateral = np.minimum(1e-5 * np.exp((t - 0.3) / 0.08), 1.5e-3)  # (beside each other later)
+    gap = np.where(t < 0.3, 1e-3, 1e-4)  # touching (gap < ε = 3e-4 m) from 0.3 s
+    lo_y = 0.05 - 0.02 * t
+    up_x = 0.01 + lateral
+    up_y = lo_y + np.sqrt((0.002 + gap) ** 2 - lateral**2)
+    hist = {
+        "lower": _disk(t, np.full_like(t, 0.01), lo_y, np.full_like(t, -0.02)),
+        "upper": _disk(t, up_x, up_y, np.full_like(t, -0.02)),
+    }
+    info = {"case": {"contact": {"distance": 3e-4}, "resolution": {"dx": 1e-4}}}
+    ev = pc.b_events(hist, info)
+    assert t[ev["touch"][0]] == pytest.approx(0.3, abs=1e-12)
+    assert ev["offset_at_kiss"] == pytest.approx(1e-5, rel=1e-9)
+    assert ev["efold"] == pytest.approx(0.08, rel=1e-9)
+    # no kissing: neither quantity is defined
+    far = {"case": {"contact": {"distance": 1e-5}, "resolution": {"dx": 1e-4}}}
+    ev_far = pc.b_events(hist, far)
+    assert np.isnan(ev_far["offset_at_kiss"]) and np.isnan(ev_far["efold"])

@@ -410,30 +410,55 @@ def report_a(lines: list[str]) -> None:
     lines.append("")
 
 
+TUMBLE_FIT = (2e-5, 5e-4)  # lateral offsets (m) between which its growth is fitted
+
+
 def b_events(hist: dict, info: dict) -> dict:
     """Case B's events from the bodies' histories: the surface gap (m) over time, the peak
     settling speed of either disk and its index, the indices where the gap is below the
     contact range ε (kissing), the minimum gap's index, and where the disks have swapped
-    (the upper one below the lower: tumbling)."""
-    lo, up = hist["lower"], hist["upper"]
+    (the upper one below the lower: tumbling).
+
+    Also the lateral offset |x_upper − x_lower| at the first kissing output, and the
+    e-folding time of its growth while kissing (the tumbling instability): a least-squares
+    fit of ln |Δx| over the outputs after the first kissing one where the offset lies in
+    `TUMBLE_FIT`, up to the first one above it (NaN with fewer than five such outputs)."""
+    n = min(hist["lower"]["time"].size, hist["upper"]["time"].size)  # (a run being written)
+    lo = {k: v[:n] for k, v in hist["lower"].items()}
+    up = {k: v[:n] for k, v in hist["upper"].items()}
     gap = np.hypot(lo["x"] - up["x"], lo["y"] - up["y"]) - 0.002
     speed = np.maximum(-lo["vy"], -up["vy"])
     eps = _contact_eps(info)
+    touch = np.nonzero(gap < eps)[0]
+    lateral = np.abs(up["x"] - lo["x"])
+    offset, efold = float("nan"), float("nan")
+    if touch.size:
+        k0 = int(touch[0])
+        offset = float(lateral[k0])
+        above = np.nonzero(lateral[k0:] >= TUMBLE_FIT[1])[0]
+        k1 = k0 + int(above[0]) if above.size else n
+        win = k0 + np.nonzero(lateral[k0:k1] > TUMBLE_FIT[0])[0]
+        if win.size >= 5:
+            slope = np.polyfit(lo["time"][win], np.log(lateral[win]), 1)[0]
+            efold = float(1.0 / slope) if slope > 0 else float("nan")
     return {
         "gap": gap,
         "k_min_gap": int(np.argmin(gap)),
         "peak": float(speed.max()),
         "k_peak": int(np.argmax(speed)),
         "eps": eps,
-        "touch": np.nonzero(gap < eps)[0],
+        "touch": touch,
         "swap": np.nonzero(up["y"] < lo["y"])[0],
+        "offset_at_kiss": offset,
+        "efold": efold,
     }
 
 
 B_TABLE_HEAD = [
     "| run | D/δ | μ (Pa·s) | α | jitter seed | reached | peak settling speed (m/s) at t (s) "
-    "| kissing: gap < ε from (s) | minimum gap (m) at t (s) | disks swap (s) | wall time |",
-    "|---|---|---|---|---|---|---|---|---|---|---|",
+    "| kissing: gap < ε from (s) | minimum gap (m) at t (s) | lateral offset at kissing (m) "
+    "| its e-folding time while kissing (ms) | disks swap (s) | wall time |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
 
 
@@ -450,6 +475,7 @@ def _b_row(out: Path) -> str:
         f"{info['time']:.3f} s | {ev['peak']:.4f} at {t[ev['k_peak']]:.3f} | "
         + (f"{t[ev['touch'][0]]:.3f}" if ev["touch"].size else "never")
         + f" | {ev['gap'][ev['k_min_gap']]:.2e} at {t[ev['k_min_gap']]:.3f} | "
+        + f"{_num(ev['offset_at_kiss'], '.2e')} | {_num(1e3 * ev['efold'], '.1f')} | "
         + (f"{t[ev['swap'][0]]:.3f}" if ev["swap"].size else "not within the run")
         + f" | {info['wall_time_s'] / 60:.1f} min |"
     )
