@@ -545,6 +545,22 @@ def report_b(lines: list[str]) -> None:
             "≈ 0.75 and 0.95 s.",
             "",
         ]
+        for out in pairs:  # the runs at the paper's resolution against its numbers
+            hist, info = _load(out)
+            if round(0.002 / info["case"]["resolution"]["dx"]) != 25 or info["time"] < 1.0:
+                continue
+            ev = b_events(hist, info)
+            t = hist["lower"]["time"]
+            tsw = t[ev["swap"][0]] if ev["swap"].size else float("nan")
+            where = "inside" if 0.75 <= tsw <= 0.95 else ("before" if tsw < 0.75 else "after")
+            lines += [
+                f"At the paper's resolution (`{out.relative_to(ROOT)}`, α = {_cfl(info):g}): "
+                f"peak settling speed {ev['peak']:.4f} m/s, "
+                f"{100 * (ev['peak'] / 0.048 - 1):+.1f} % against ≈ 0.048 m/s; kissing from "
+                f"{t[ev['touch'][0]]:.3f} s (paper ≈ 0.3 s); the disks swap at "
+                f"{_num(tsw, '.3f')} s, {where} the paper's 0.75–0.95 s.",
+                "",
+            ]
     for out in pairs:
         hist, info = _load(out)
         ev = b_events(hist, info)
@@ -583,7 +599,20 @@ def report_b(lines: list[str]) -> None:
         ]
         if _cfl_sibling(out) is not None:  # until the first touch: later, tumbling amplifies
             kiss = t[touch[0]] if touch.size else t[-1]
-            lines += [_alpha_line(out, hist, info, ["lower", "upper"], [kiss, end]), ""]
+            sib = _cfl_sibling(out)
+            hs, si = _load(sib)
+            sw = b_events(hs, si)["swap"]
+
+            def when(idx, tt):
+                return f"{tt[idx[0]]:.3f} s" if idx.size else "not within the run"
+
+            lines += [
+                _alpha_line(out, hist, info, ["lower", "upper"], [kiss, end])
+                + f" The disks swap at {when(swap, t)} here and at "
+                f"{when(sw, hs['lower']['time'])} with α = {_cfl(si):g}: the tumbling time "
+                "depends on the time step (docs/method.md, time step).",
+                "",
+            ]
         fig, axs = plt.subplots(2, 2, figsize=(8, 5.5), sharex=True)
         for d, nm in ((lo, "lower (leading)"), (up, "upper (trailing)")):
             for ax, key in zip(axs.ravel(), ("x", "y", "vx", "vy"), strict=True):
@@ -830,7 +859,7 @@ def main(argv=None) -> int:
         "D/δ = 16, beside the next run.",
         "* `python validation/paper_cases.py run B --dx 8e-5 --mu 0.005 --end 1.2 --cfl 0.5` → "
         "`runs/paper/B_12500_mu0.005_cfl0.5`: **case B at the paper's resolution** "
-        "(D/δ = 25), with α = 0.5 (α = 0.25 would have taken ≈ 2 h on both cores). It ran on "
+        "(D/δ = 25), with α = 0.5 (α = 0.25 would take ≈ 2.5–3 h on both cores). It ran on "
         "one thread beside the other case-B runs and on two threads alone, interrupted "
         "(checkpoint) and resumed with the same command and `--threads 1` or `--threads 2` "
         "when the thread count changed; its wall time adds the parts.",
@@ -840,6 +869,12 @@ def main(argv=None) -> int:
         "seed of the initial lattice's jitter, to tell how sensitive the tumbling time is to "
         "a perturbation that has nothing to do with the time step (case B, below; `python "
         "validation/paper_cases.py events RUN...` prints its events).",
+        "* `python validation/paper_cases.py run B --mu 0.005 --end 1.2 --cfl 0.5 --threads 1` → "
+        "`runs/paper/B_5000_mu0.005_cfl0.5`: the time-step check at D/δ = 10.",
+        "",
+        "**Not run (compute):** case B at D/δ = 25 with α = 0.25 (≈ 62 000 steps of 188 596 "
+        "particles, ≈ 2.5–3 h on two cores), which would separate the time step's effect on "
+        "the tumbling from the resolution's.",
         "",
     ]
     report_a(lines)
