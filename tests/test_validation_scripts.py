@@ -122,3 +122,21 @@ def test_b_events_tumbling_growth(scripts):
     far = {"case": {"contact": {"distance": 1e-5}, "resolution": {"dx": 1e-4}}}
     ev_far = pc.b_events(hist, far)
     assert np.isnan(ev_far["offset_at_kiss"]) and np.isnan(ev_far["efold"])
+
+
+def test_default_cfl_is_not_tagged(scripts):
+    """α = 0.25 is the cases' own value: asking for it names the same folder as not asking."""
+    pc, _ = scripts
+    assert pc.run_folder("B", 1.25e-4, mu=0.005, cfl=0.25) == pc.run_folder("B", 1.25e-4, mu=0.005)
+
+
+def test_swap_comparison(scripts):
+    """The sentence states the measured shift, calls equal only what one output interval
+    cannot separate, and claims nothing when a run has not swapped."""
+    pc, _ = scripts
+    moved = pc.swap_comparison(0.790, 0.845, 0.25, 0.005)
+    assert "moves by -0.055 s" in moved
+    same = pc.swap_comparison(0.790, 0.795, 0.25, 0.005)
+    assert "the same tumbling time" in same and "moves" not in same
+    none = pc.swap_comparison(0.675, None, 0.25, 0.005)
+    assert "no comparison" in none and "not within the run" in none

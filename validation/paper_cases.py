@@ -71,6 +71,7 @@ REF_V = np.array(
 V_TERMINAL = 0.0554
 
 CASES = {"A": "single_disk.toml", "B": "dkt.toml", "C": "obstacle.toml", "B1": "dkt.toml"}
+DEFAULT_CFL = 0.25  # the cases' time-step factor α (METHOD §8); other values tag the folder
 
 
 def run_folder(
@@ -85,7 +86,7 @@ def run_folder(
         f"{case}_{1 / dx:.0f}"
         + ("_ghost" if ghost else "")
         + (f"_mu{mu:g}" if mu else "")
-        + (f"_cfl{cfl:g}" if cfl else "")
+        + (f"_cfl{cfl:g}" if cfl and cfl != DEFAULT_CFL else "")
         + (f"_seed{seed}" if seed is not None else "")
     )
     return RUNS / tag
@@ -200,9 +201,6 @@ def _contact_eps(info: dict) -> float:
     con = info["case"]["contact"]
     dist = float(con.get("distance", 0.0))
     return dist if dist > 0 else float(con["range"]) * info["case"]["resolution"]["dx"]
-
-
-DEFAULT_CFL = 0.25  # the cases' time-step factor α (METHOD §8); other values tag the folder
 
 
 def _cfl(info: dict) -> float:
@@ -486,6 +484,27 @@ def print_events(runs: list[Path]) -> None:
     print("\n".join(B_TABLE_HEAD + [_b_row(out) for out in runs]))
 
 
+def swap_comparison(here: float | None, sib: float | None, alpha_sib: float, dt_out: float) -> str:
+    """A sentence on the swap (tumbling) times of a run and of its sibling at α = ``alpha_sib``
+    (None: no swap within that run); equal when they differ by at most one output interval."""
+    if here is None or sib is None:
+        return (
+            f"The disks swap at {'–' if here is None else f'{here:.3f} s'} here and "
+            f"{'not within the run' if sib is None else f'at {sib:.3f} s'} with α = "
+            f"{alpha_sib:g}: no comparison of the tumbling times."
+        )
+    if abs(here - sib) <= dt_out + 1e-12:
+        return (
+            f"The disks swap at {here:.3f} s here and at {sib:.3f} s with α = {alpha_sib:g}: "
+            "the same tumbling time within one output interval."
+        )
+    return (
+        f"The disks swap at {here:.3f} s here and at {sib:.3f} s with α = {alpha_sib:g}: the "
+        f"tumbling time moves by {here - sib:+.3f} s with the time step (docs/method.md, "
+        "time step)."
+    )
+
+
 def report_b(lines: list[str]) -> None:
     import matplotlib
 
@@ -597,20 +616,20 @@ def report_b(lines: list[str]) -> None:
             "between ≈ 0.75 and 0.95 s |",
             "",
         ]
-        if _cfl_sibling(out) is not None:  # until the first touch: later, tumbling amplifies
+        sib = _cfl_sibling(out)
+        if sib is not None:  # until the first touch: later, tumbling amplifies differences
             kiss = t[touch[0]] if touch.size else t[-1]
-            sib = _cfl_sibling(out)
             hs, si = _load(sib)
             sw = b_events(hs, si)["swap"]
-
-            def when(idx, tt):
-                return f"{tt[idx[0]]:.3f} s" if idx.size else "not within the run"
-
             lines += [
                 _alpha_line(out, hist, info, ["lower", "upper"], [kiss, end])
-                + f" The disks swap at {when(swap, t)} here and at "
-                f"{when(sw, hs['lower']['time'])} with α = {_cfl(si):g}: the tumbling time "
-                "depends on the time step (docs/method.md, time step).",
+                + " "
+                + swap_comparison(
+                    t[swap[0]] if swap.size else None,
+                    hs["lower"]["time"][sw[0]] if sw.size else None,
+                    _cfl(si),
+                    float(info["case"]["output"]["interval"]),
+                ),
                 "",
             ]
         fig, axs = plt.subplots(2, 2, figsize=(8, 5.5), sharex=True)
@@ -872,9 +891,11 @@ def main(argv=None) -> int:
         "* `python validation/paper_cases.py run B --mu 0.005 --end 1.2 --cfl 0.5 --threads 1` → "
         "`runs/paper/B_5000_mu0.005_cfl0.5`: the time-step check at D/δ = 10.",
         "",
-        "**Not run (compute):** case B at D/δ = 25 with α = 0.25 (≈ 62 000 steps of 188 596 "
-        "particles, ≈ 2.5–3 h on two cores), which would separate the time step's effect on "
-        "the tumbling from the resolution's.",
+        "* **In progress:** `python validation/paper_cases.py run B --dx 8e-5 --mu 0.005 --end "
+        "1.2 --threads 2` → `runs/paper/B_12500_mu0.005`, case B at D/δ = 25 with α = 0.25 "
+        "(≈ 62 000 steps of 188 596 particles, ≈ 2.5–3 h on two cores), which will separate "
+        "the time step's effect on the tumbling from the resolution's: interrupted at the end "
+        "of the session (checkpoint written); the same command resumes it.",
         "",
     ]
     report_a(lines)
