@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     fwp, ir2p = np.empty(npairs), np.empty(npairs)
     ms["search: store pairs + shift geometry"] = best(
         lambda: nb._store_from_buffer(
-            se._dimt, x, se.box, se.h, start, se._buf, nbr, dxp, fwp, ir2p, geom
+            se._dimt, se._wrapt, x, se.box, se.h, start, se._buf, nbr, dxp, fwp, ir2p, geom
         ),
         a.repeats,
     )
@@ -152,7 +152,9 @@ def main(argv=None) -> int:
         sk.build(x, geom)  # candidates of x again
         ncand_per = float(sk._ncand.mean())
         ms["skin: count candidates within h (every step)"] = best(
-            lambda: nb._count_candidates(sk._dimt, x, sk.box, sk.h, sk._ncand, sk._buf, sk._start),
+            lambda: nb._count_candidates(
+                sk._dimt, sk._wrapt, x, sk.box, sk.h, sk._ncand, sk._buf, sk._start
+            ),
             a.repeats,
         )
         sk.build(x, geom)

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .indexing import as_index, pair_range
+
 BLOCK = 256  # particles per parallel work item (scratch arrays are allocated per block)
 FLAG_B = 1
 FLAG_BHAT = 2
@@ -175,10 +177,10 @@ def _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag
     q0 = q1 = q2 = q3 = 0.0
     t0 = t1 = t2 = t3 = 0.0
     a0 = a1 = a2 = a3 = a4 = 0.0
-    for p in range(start[i], start[i + 1]):
+    for p in pair_range(start, i):
         x = dx[p, 0]
         y = dx[p, 1]
-        c = vol[nbr[p]] * fw[p]
+        c = vol[as_index(nbr[p])] * fw[p]
         xx = x * x
         xy = x * y
         yy = y * y
@@ -252,10 +254,10 @@ def _accumulate_generic(i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, 
     q3[:] = 0.0
     t3[:] = 0.0
     a4[:] = 0.0
-    for p in range(start[i], start[i + 1]):
+    for p in pair_range(start, i):
         for a in range(d):
             e[a] = dx[p, a]
-        c = vol[nbr[p]] * fw[p]
+        c = vol[as_index(nbr[p])] * fw[p]
         ci = c * ir2[p]
         for a in range(d):
             for b in range(a, d):
@@ -403,8 +405,8 @@ def gradient_row(dimt, i, q, start, nbr, dx, fw, vol, B, f, out):
     d = len(dimt)  # compile-time dimension (see numerics.dims)
     fi = f[i, q]
     g0 = g1 = g2 = 0.0
-    for p in range(start[i], start[i + 1]):
-        c = vol[nbr[p]] * fw[p] * (f[nbr[p], q] - fi)
+    for p in pair_range(start, i):
+        c = vol[as_index(nbr[p])] * fw[p] * (f[as_index(nbr[p]), q] - fi)
         g0 += c * dx[p, 0]
         if d > 1:
             g1 += c * dx[p, 1]
@@ -453,8 +455,8 @@ def laplacian_row(dimt, i, q, start, nbr, dx, fw, ir2, vol, Bhat, f, gradf, out)
     g1 = gradf[i, q, 1] if d > 1 else 0.0
     g2 = gradf[i, q, 2] if d > 2 else 0.0
     acc = 0.0
-    for p in range(start[i], start[i + 1]):
-        j = nbr[p]
+    for p in pair_range(start, i):
+        j = as_index(nbr[p])
         x0 = dx[p, 0]
         eg = x0 * g0
         ebe = b00 * x0 * x0

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .dims import dim_tag
+from .dims import dim_tag, wrap_tag
+from .indexing import as_index
 from .kernel import pair_fw, sigma
 
 
@@ -325,32 +326,34 @@ def _pair_pass(
 
 
 @njit(cache=True, inline="always")
-def _min_image(i, j, x, box, d):
-    """r_i − r_j with the minimum image on periodic axes (as `_store_from_buffer`), and r²."""
+def _min_image(i, j, x, box, d, wrap):
+    """r_i − r_j with the minimum image on periodic axes (as `_store_from_buffer`), and r²;
+    ``wrap`` (compile-time, `dims.wrap_tag`): whether any axis is periodic."""
     d0 = x[i, 0] - x[j, 0]
-    if box[0] > 0.0:
+    if wrap and box[0] > 0.0:
         d0 -= box[0] * np.round(d0 / box[0])
     r2 = d0 * d0
     d1 = 0.0
     d2 = 0.0
     if d > 1:
         d1 = x[i, 1] - x[j, 1]
-        if box[1] > 0.0:
+        if wrap and box[1] > 0.0:
             d1 -= box[1] * np.round(d1 / box[1])
         r2 += d1 * d1
     if d > 2:
         d2 = x[i, 2] - x[j, 2]
-        if box[2] > 0.0:
+        if wrap and box[2] > 0.0:
             d2 -= box[2] * np.round(d2 / box[2])
         r2 += d2 * d2
     return d0, d1, d2, r2
 
 
 @njit(cache=True, parallel=True)
-def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
+def _store_from_buffer(dimt, wrapt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
     """Store the pairs of every particle whose neighbours all fit in ``buf`` (the others
     are stored by a fill pass of `_pair_pass`), with minimum-image r_ij on periodic axes,
-    and their shifting geometry in ``geom`` when it has rows (`_store_geom`)."""
+    and their shifting geometry in ``geom`` when it has rows (`_store_geom`). ``dimt``,
+    ``wrapt``: the compile-time dimension and periodicity (`numerics.dims`)."""
     n, d = x.shape
     want_geom = geom.shape[0] > 0
     width = buf.shape[1]
@@ -359,37 +362,39 @@ def _store_from_buffer(dimt, x, box, h, start, buf, nbr, dxp, fwp, ir2p, geom):
     c20 = -20.0 * sig * inv_h * inv_h
     for i in prange(n):
         d = len(dimt)
+        wrap = len(wrapt) > 0
         p0 = start[i]
         cnt = start[i + 1] - p0
         if cnt > width:
             continue
         acc = (0.0, 0.0, 0.0, 0.0)
         for k in range(cnt):
-            j = buf[i, k]
-            d0, d1, d2, r2 = _min_image(i, j, x, box, d)
+            j = as_index(buf[i, k])
+            d0, d1, d2, r2 = _min_image(i, j, x, box, d, wrap)
             acc = _store_pair(p0 + k, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
         if want_geom:
             _store_geom(geom, i, d, cnt, acc)
 
 
 @njit(cache=True, parallel=True)
-def _count_candidates(dimt, x, box, h, ncand, buf, start):
+def _count_candidates(dimt, wrapt, x, box, h, ncand, buf, start):
     """start[i + 1] = the number of row i's skin candidates ``buf[i, :ncand[i]]`` now closer
     than h (`NeighbourSearch`, Verlet skin)."""
     n = x.shape[0]
     h2 = h * h
     for i in prange(n):
         d = len(dimt)
+        wrap = len(wrapt) > 0
         cnt = 0
-        for k in range(ncand[i]):
-            r2 = _min_image(i, buf[i, k], x, box, d)[3]
+        for k in range(np.uint32(ncand[i])):
+            r2 = _min_image(i, as_index(buf[i, k]), x, box, d, wrap)[3]
             if r2 < h2:
                 cnt += 1
         start[i + 1] = cnt
 
 
 @njit(cache=True, parallel=True)
-def _store_candidates(dimt, x, box, h, ncand, buf, start, nbr, dxp, fwp, ir2p, geom):
+def _store_candidates(dimt, wrapt, x, box, h, ncand, buf, start, nbr, dxp, fwp, ir2p, geom):
     """Store the pairs of row i: its skin candidates now closer than h, in candidate order,
     with the pair data and shifting geometry of `_store_from_buffer`."""
     n = x.shape[0]
@@ -399,16 +404,18 @@ def _store_candidates(dimt, x, box, h, ncand, buf, start, nbr, dxp, fwp, ir2p, g
     c20 = -20.0 * sigma(h, x.shape[1]) * inv_h * inv_h
     for i in prange(n):
         d = len(dimt)
-        p = start[i]
+        wrap = len(wrapt) > 0
+        p0 = np.uint64(start[i])  # unsigned indices: numerics.indexing
+        p = p0
         acc = (0.0, 0.0, 0.0, 0.0)
-        for k in range(ncand[i]):
-            j = buf[i, k]
-            d0, d1, d2, r2 = _min_image(i, j, x, box, d)
+        for k in range(np.uint32(ncand[i])):
+            j = as_index(buf[i, k])
+            d0, d1, d2, r2 = _min_image(i, j, x, box, d, wrap)
             if r2 < h2:
                 acc = _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
-                p += 1
+                p += np.uint64(1)
         if want_geom:
-            _store_geom(geom, i, d, p - start[i], acc)
+            _store_geom(geom, i, d, p - p0, acc)
 
 
 @njit(cache=True, parallel=True)
@@ -479,6 +486,7 @@ class NeighbourSearch:
         self._n = -1
         self.width = BUFFER_WIDTH[dim]
         self._dimt = dim_tag(dim)
+        self._wrapt = wrap_tag(self.box)
         self._version = None  # the ``version`` the candidates were found at (skin only)
         self._ncand = np.empty(0, dtype=np.int32)  # candidates per particle (skin only)
         self._xref = np.empty((0, dim))  # positions at the last candidate search (skin only)
@@ -565,7 +573,7 @@ class NeighbourSearch:
         npairs = int(start[-1])
         nbr, dxp, fwp, ir2p = self._pair_arrays(npairs)
         args = (start, self._buf, nbr, dxp, fwp, ir2p, geom)
-        _store_from_buffer(self._dimt, x, self.box, self.h, *args)
+        _store_from_buffer(self._dimt, self._wrapt, x, self.box, self.h, *args)
         if most > self.width:
             self._sweep(x, True, nbr, dxp, fwp, ir2p, geom)  # rows that overflowed the buffer
         self._adapt_width(most)
@@ -606,12 +614,14 @@ class NeighbourSearch:
             self._version = version
         start = self._start
         start[0] = 0
-        _count_candidates(self._dimt, x, self.box, self.h, self._ncand, self._buf, start)
+        _count_candidates(
+            self._dimt, self._wrapt, x, self.box, self.h, self._ncand, self._buf, start
+        )
         np.cumsum(start, out=start)
         nbr, dxp, fwp, ir2p = self._pair_arrays(int(start[-1]))
         _store_candidates(
-            self._dimt, x, self.box, self.h, self._ncand, self._buf, start, nbr, dxp, fwp, ir2p,
-            geom,
+            self._dimt, self._wrapt, x, self.box, self.h, self._ncand, self._buf, start, nbr,
+            dxp, fwp, ir2p, geom,
         )  # fmt: skip
         return NeighbourList(start, nbr, dxp, fwp, ir2p, self.h, self._order)
 

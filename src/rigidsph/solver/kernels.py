@@ -35,7 +35,14 @@ import math
 
 from numba import njit, prange
 
-from ..numerics.consistent import BLOCK, bhat_sym, correction_row, correction_scratch
+from ..numerics.consistent import (
+    BLOCK,
+    _correction_row_2d,
+    bhat_sym,
+    correction_row,
+    correction_scratch,
+)
+from ..numerics.indexing import as_index, pair_range
 from ..numerics.kernel import sigma, w
 
 
@@ -84,8 +91,8 @@ def wall_pressure_kernel(
         wsum = 0.0
         for q in range(d):
             lapv_out[i, q] = 0.0
-        for p_ in range(start[i], start[i + 1]):
-            j = nbr[p_]
+        for p_ in pair_range(start, i):
+            j = as_index(nbr[p_])
             if j >= nf:
                 continue
             r2 = dx[p_, 0] * dx[p_, 0]
@@ -103,8 +110,8 @@ def wall_pressure_kernel(
         # exact for a linear pressure field and needs no other surface pressure.
         m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
         if not include_solid:
-            for p_ in range(start[i], start[i + 1]):
-                j = nbr[p_]
+            for p_ in pair_range(start, i):
+                j = as_index(nbr[p_])
                 if j >= nf:
                     continue
                 c = -wf[p_]
@@ -161,8 +168,8 @@ def wall_pressure_kernel(
         sc = 0.0
         scp = 0.0
         rb = rho[i]
-        for p_ in range(start[i], start[i + 1]):
-            j = nbr[p_]
+        for p_ in pair_range(start, i):
+            j = as_index(nbr[p_])
             if j >= nf and not include_solid:
                 continue
             proj = dx[p_, 0] * bn0
@@ -191,7 +198,7 @@ def pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat):
     so rows may be converted in parallel."""
     d = len(dimt)  # compile-time dimension (see numerics.dims)
     b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
-    for p_ in range(start[i], start[i + 1]):
+    for p_ in pair_range(start, i):
         x0 = dx[p_, 0]
         ebe = b00 * x0 * x0
         if d > 1:
@@ -200,7 +207,7 @@ def pair_weights_row(dimt, i, start, nbr, dx, fw, ir2, vol, Bhat):
         if d > 2:
             x2 = dx[p_, 2]
             ebe += x2 * (b02 * x0 + b12 * x1 + b22 * x2)
-        c = vol[nbr[p_]] * fw[p_]
+        c = vol[as_index(nbr[p_])] * fw[p_]
         ir2[p_] = 2.0 * c * ir2[p_] * ebe
         fw[p_] = c
 
@@ -228,8 +235,8 @@ def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out,
     if weigh:
         b00, b01, b02, b11, b12, b22 = bhat_sym(Bhat, i, d)
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-    for p_ in range(start[i], start[i + 1]):
-        j = nbr[p_]
+    for p_ in pair_range(start, i):
+        j = as_index(nbr[p_])
         x0 = dx[p_, 0]
         if weigh:
             ebe = b00 * x0 * x0
@@ -297,8 +304,8 @@ def velocity_row(dimt, i, nf, start, nbr, dx, wf, wl, B, v, gradv_out, lapv_out,
     l0 = 0.0
     l1 = 0.0
     l2 = 0.0
-    for p_ in range(start[i], start[i + 1]):
-        j = nbr[p_]
+    for p_ in pair_range(start, i):
+        j = as_index(nbr[p_])
         cl = wl[p_]
         x0 = dx[p_, 0]
         if d == 1:
@@ -334,7 +341,17 @@ def correction_velocity_kernel(
     """The first sweep of a step, one row at a time while its pairs are in cache: B_i, B̂_i
     (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)), then the first
     stage's `velocity_row`, whose gradient loop also forms the row's pair weights (on return
-    ``fw`` holds wf and ``ir2`` holds wl, the values of `pair_weights_row`)."""
+    ``fw`` holds wf and ``ir2`` holds wl, the values of `pair_weights_row`). In 2-D
+    (``dimt``, compile-time) the correction row is `consistent._correction_row_2d`, all in
+    registers, so the rows need no per-block scratch and are shared out one by one (the
+    same bits as `correction_row`, which calls it)."""
+    if len(dimt) == 2:
+        for i in prange(lo, hi):
+            _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, True, B, Bhat, flag)
+            velocity_row(
+                dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out, True, vol, Bhat
+            )
+        return
     d = dx.shape[1]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
@@ -365,8 +382,8 @@ def pressure_pass_kernel(dimt, lo, hi, start, nbr, dx, wf, wl, B, rho, p, gradp_
         dc = 0.0
         pi = p[i]
         rhoi = rho[i]
-        for p_ in range(start[i], start[i + 1]):
-            j = nbr[p_]
+        for p_ in pair_range(start, i):
+            j = as_index(nbr[p_])
             x0 = dx[p_, 0]
             c = wf[p_] * (p[j] - pi)
             cl = wl[p_]  # 2 ω W' (e·B̂·e) / r
@@ -442,9 +459,9 @@ def rates_kernel(
             gi1 = gradp[i, 0, 1] / rhoi if d > 1 else 0.0
             gi2 = gradp[i, 0, 2] / rhoi if d > 2 else 0.0
             t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
-            for p_ in range(start[i], start[i + 1]):
+            for p_ in pair_range(start, i):
                 x0 = dx[p_, 0]
-                j = nbr[p_]
+                j = as_index(nbr[p_])
                 c = wf[p_]
                 inv_rj = inv_rho[j]  # 1/ρ_j, precomputed per particle
                 g0 = c * (gradp[j, 0, 0] * inv_rj - gi0)

@@ -1,0 +1,31 @@
+"""Unsigned indices for the pair loops of the Numba kernels.
+
+Numba supports negative indices (``a[-1]``), so every access ``a[k]`` with a signed ``k``
+that the compiler cannot prove non-negative carries a test-and-add for the wraparound. The
+row bounds ``start[i]`` and the neighbour indices ``nbr[p]`` are loaded from memory, so in a
+pair loop that test sits on every gather. With the indices cast to unsigned integers it is
+gone; the values, and so the results, are the same bit for bit. The pressure pass of the
+step runs 15–20 % faster this way (docs/performance.md, session 7).
+
+The pair list keeps its signed storage (``int64`` row starts, ``int32`` neighbours), so
+that NumPy arithmetic on it, in the solver or in a user's script, cannot wrap around.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def pair_range(start, i):
+    """The pair indices of row i, ``start[i] ≤ p < start[i + 1]``, as unsigned integers.
+    Use the loop variable only as an index: mixed with signed integers in arithmetic, Numba
+    promotes an unsigned 64-bit integer to float64."""
+    return range(np.uint64(start[i]), np.uint64(start[i + 1]))
+
+
+@njit(cache=True, inline="always")
+def as_index(j):
+    """A particle index read from the pair list (< 2³¹) as an unsigned 32-bit integer."""
+    return np.uint32(j)
