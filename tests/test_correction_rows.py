@@ -1,7 +1,7 @@
 """The 2-D correction row in registers is the table-driven row of METHOD §3.
 
 `numerics.consistent.correction_row` computes B_i and B̂_i in 2-D with every moment and the
-3×3 system of B̂ held in registers (`_correction_row_2d`, `_solve3`); other dimensions use
+3×3 system of B̂ held in registers (`correction_row_2d`, `_solve3`); other dimensions use
 the index tables (`correction_row_tables`). These tests pin the register path to the table
 path, and its elimination to the general one, including the rows that are flagged singular.
 """

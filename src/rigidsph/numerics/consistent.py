@@ -168,7 +168,7 @@ def _solve3(r0, r1, r2, ref):
 
 
 @njit(cache=True, inline="always")
-def _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag):
+def correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag):
     """`correction_row` in 2-D with every moment, B_i and the 3×3 system of B̂_i in
     registers. With F = W'/r and x = r e the moments are M = −Σ ωF xx, Q = Σ ωF/r² xxx,
     T = Σ ωF xxx, A1 = Σ ωF/r² xxxx (component order of tensors.symmetric_tables(2)); the
@@ -297,10 +297,10 @@ def correction_scratch(d, tables):
 def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):
     """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (METHOD §3);
     ``tables`` = tensors.symmetric_tables(d) as one tuple. In 2-D the row is computed in
-    registers by `_correction_row_2d` (same bits); other dimensions use the tables and the
+    registers by `correction_row_2d` (same bits); other dimensions use the tables and the
     per-block ``scratch``."""
     if dx.shape[1] == 2:
-        _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag)
+        correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag)
     else:
         correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag)  # fmt: skip
 
@@ -309,7 +309,7 @@ def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, 
 def correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):  # fmt: skip
     """`correction_row` in any dimension, driven by the index ``tables`` with the per-block
     ``scratch`` arrays (used for 1-D and 3-D; in 2-D it is the reference that
-    `_correction_row_2d` is tested against)."""
+    `correction_row_2d` is tested against)."""
     idx2, map2, mult2, idx3, map3, idx4, map4 = tables
     d = dx.shape[1]
     n2 = idx2.shape[0]

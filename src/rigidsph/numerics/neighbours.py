@@ -295,7 +295,7 @@ def _pair_pass(
                         kc = k0 + n0 * (k1 + n1 * k2)
                         q0 = cell_start[kc]
                         q1 = cell_start[kc + 1]
-                    for q in range(q0, q1):
+                    for q in range(np.uint64(q0), np.uint64(q1)):  # numerics.indexing
                         d0 = xi0 - (xs[q, 0] + s0)
                         r2 = d0 * d0
                         d1 = 0.0
@@ -433,9 +433,11 @@ def _sort_rows(buf, ncand):
 
 
 @njit(cache=True, parallel=True)
-def _max_displacement2(x, x_ref, box):
-    """max_i |x_i − x_ref,i|² with the minimum image on periodic axes."""
+def _max_displacement2(wrapt, x, x_ref, box):
+    """max_i |x_i − x_ref,i|² with the minimum image on periodic axes (``wrapt``:
+    `dims.wrap_tag`)."""
     n, d = x.shape
+    wrap = len(wrapt) > 0
     nblk = (n + 4095) // 4096
     part = np.zeros(nblk)
     for b in prange(nblk):
@@ -444,7 +446,7 @@ def _max_displacement2(x, x_ref, box):
             s2 = 0.0
             for a in range(d):
                 e = x[i, a] - x_ref[i, a]
-                if box[a] > 0.0:
+                if wrap and box[a] > 0.0:
                     e -= box[a] * np.round(e / box[a])
                 s2 += e * e
             m = max(m, s2)
@@ -593,7 +595,7 @@ class NeighbourSearch:
         if self._n != x.shape[0] or self._version != version or self._xref.shape != x.shape:
             return True  # (also before the first search: _xref has no rows)
         half = 0.5 * self.skin
-        return _max_displacement2(x, self._xref, self.box) > half * half
+        return _max_displacement2(self._wrapt, x, self._xref, self.box) > half * half
 
     def _build_from_candidates(self, x: np.ndarray, geom: np.ndarray, version) -> NeighbourList:
         """`build` with a Verlet skin (class docstring)."""

@@ -37,9 +37,9 @@ from numba import njit, prange
 
 from ..numerics.consistent import (
     BLOCK,
-    _correction_row_2d,
     bhat_sym,
     correction_row,
+    correction_row_2d,
     correction_scratch,
 )
 from ..numerics.indexing import as_index, pair_range
@@ -342,12 +342,12 @@ def correction_velocity_kernel(
     (`consistent.correction_row`; ``tables`` = tensors.symmetric_tables(d)), then the first
     stage's `velocity_row`, whose gradient loop also forms the row's pair weights (on return
     ``fw`` holds wf and ``ir2`` holds wl, the values of `pair_weights_row`). In 2-D
-    (``dimt``, compile-time) the correction row is `consistent._correction_row_2d`, all in
+    (``dimt``, compile-time) the correction row is `consistent.correction_row_2d`, all in
     registers, so the rows need no per-block scratch and are shared out one by one (the
     same bits as `correction_row`, which calls it)."""
     if len(dimt) == 2:
         for i in prange(lo, hi):
-            _correction_row_2d(i, start, nbr, dx, fw, ir2, vol, True, B, Bhat, flag)
+            correction_row_2d(i, start, nbr, dx, fw, ir2, vol, True, B, Bhat, flag)
             velocity_row(
                 dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out, True, vol, Bhat
             )
