@@ -891,11 +891,13 @@ def main(argv=None) -> int:
         "* `python validation/paper_cases.py run B --mu 0.005 --end 1.2 --cfl 0.5 --threads 1` → "
         "`runs/paper/B_5000_mu0.005_cfl0.5`: the time-step check at D/δ = 10.",
         "",
-        "* **In progress:** `python validation/paper_cases.py run B --dx 8e-5 --mu 0.005 --end "
-        "1.2 --threads 2` → `runs/paper/B_12500_mu0.005`, case B at D/δ = 25 with α = 0.25 "
-        "(≈ 62 000 steps of 188 596 particles, ≈ 2.5–3 h on two cores), which will separate "
-        "the time step's effect on the tumbling from the resolution's: interrupted at the end "
-        "of the session (checkpoint written); the same command resumes it.",
+        "* `python validation/paper_cases.py run B --dx 8e-5 --mu 0.005 --end 1.2 --threads 2` "
+        "→ `runs/paper/B_12500_mu0.005`: case B at D/δ = 25 with α = 0.25, which separates the "
+        "time step's effect on the tumbling from the resolution's. It ran in sessions 6 and 7, "
+        "on one thread beside other work and on two alone, interrupted (checkpoint) and resumed "
+        "with the same command and `--threads 1` or `--threads 2`; from t = 0.345 s on it ran "
+        "session 7's solver, whose results are bitwise those of session 6's "
+        "(docs/performance.md). Its wall time adds the parts.",
         "",
     ]
     report_a(lines)
