@@ -69,5 +69,6 @@ def test_search_without_periodic_axes_takes_the_unwrapped_specialisation(skin):
     nl = se.build(x)
     row0 = nl.nbr[nl.start[0] : nl.start[1]]
     assert list(row0) == [1]  # 0.02 apart through the periodic boundary
-    assert np.allclose(nl.dx[nl.start[0]], [0.02, 0.0])
+    # r_0 − r_1 = 0.01 − 0.99 + 1 (the image): 0.02 up to the round-off of those two sums
+    assert np.allclose(nl.dx[nl.start[0]], [0.02, 0.0], rtol=0.0, atol=1e-15)
     assert find_neighbours(x, 0.1).n_pairs == 0  # not periodic: nobody within 0.1
