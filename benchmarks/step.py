@@ -1,7 +1,7 @@
 """Throughput of the complete step on paper case A (issue: performance).
 
     python benchmarks/step.py [--dx 2e-4 1e-4 5e-5] [--steps 20] [--threads 1 2]
-                              [--set KEY=VALUE ...] [--json out.json]
+                              [--set KEY=VALUE ...] [--checkpoint FILE] [--json out.json]
 
 For each resolution and thread count (each in a fresh subprocess, so the thread pool is
 set before Numba starts) it builds case A (single-layer walls, modified continuity and
@@ -9,8 +9,17 @@ shifting on), runs a warm-up step, then times ``--steps`` steps and reports part
 per second, pair interactions per second, the time per phase, the peak resident memory
 per particle and how many cell searches the neighbour search ran per step (fewer than one
 with a Verlet skin, ``numerics.neighbour_skin``; the steps start from rest, where the
-candidates last longest). ``--set`` overrides case keys as ``rigidsph run --set`` does. Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
+candidates last longest). ``--set`` overrides case keys as ``rigidsph run --set`` does.
+Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
 0.02 × 0.06 / dx²).
+
+``--checkpoint FILE`` starts instead from a run's checkpoint: a moving state, where the
+particles use up the skin sooner and the neighbour search runs more often, as in a run.
+The one used in docs/performance.md is case A at δ = 1e-4 m after 0.1 s:
+
+    rigidsph run cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 \
+        --set time.end=0.1 --threads 2 --out runs/explore/A_10000_t0.1
+    python benchmarks/step.py --checkpoint runs/explore/A_10000_t0.1/checkpoint.h5
 """
 
 from __future__ import annotations
@@ -27,26 +36,37 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _child(dx: float, steps: int, sets: list[str]) -> dict:
+def _child(dx: float, steps: int, sets: list[str], checkpoint: Path | None = None) -> dict:
     import numba
 
     from rigidsph.io.case import Case
+    from rigidsph.io.checkpoint import load_checkpoint
     from rigidsph.solver.simulation import Simulation
 
     over = dict(kv.split("=", 1) for kv in sets)
-    over.update({"resolution.dx": dx, "time.end": 1.0})
-    case = Case.from_toml(ROOT / "cases" / "single_disk.toml", overrides=over)
+    if checkpoint is None:
+        over.update({"resolution.dx": dx, "time.end": 1.0})
+        case = Case.from_toml(ROOT / "cases" / "single_disk.toml", overrides=over).resolved
+    else:
+        arrays, meta = load_checkpoint(checkpoint)
+        over["time.end"] = 1e9
+        case = Case.from_dict(meta["case"], name=meta["case"]["case"]["name"])
+        case = case.with_overrides(over).resolved
     from rigidsph.solver.integrator import (
         PAIR_VISITS_PER_STEP,
     )  # (and JIT caches, before the baseline)
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    sim = Simulation(case.resolved, None)
+    sim = Simulation(case, None)
+    if checkpoint is not None:
+        sim.restore(arrays, meta)
+        dx = float(case["resolution"]["dx"])
     n = sim.system.n
     sim.advance(1e9, max_steps=2)  # compile + warm-up
     st = sim.stepper
     st.timer.t.clear()
     pairs0 = st.pairs_total
+    t_start = float(sim.t)
     searches0 = st.search.searches
     t0 = time.perf_counter()
     sim.advance(1e9, max_steps=steps)
@@ -67,6 +87,8 @@ def _child(dx: float, steps: int, sets: list[str]) -> dict:
         "peak_rss_bytes_per_particle": (rss - rss0 * 1024) / n,
         "cell_searches_per_step": (st.search.searches - searches0) / steps,
         "overrides": sets,
+        "checkpoint": None if checkpoint is None else str(checkpoint),
+        "t_start": t_start,
         "baseline_rss_bytes": rss0 * 1024,
     }
 
@@ -77,17 +99,24 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="start from this run checkpoint (a moving state) instead of case A at rest; "
+        "--dx is then the checkpoint's own",
+    )
     ap.add_argument("--json", type=Path)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
-        print(json.dumps(_child(a.dx[0], a.steps, a.set)))
+        print(json.dumps(_child(a.dx[0], a.steps, a.set, a.checkpoint)))
         return 0
 
     def child(dx: float, steps: int, threads: int) -> dict:
         out = subprocess.run(
             [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)]
-            + [f"--set={kv}" for kv in a.set],
+            + [f"--set={kv}" for kv in a.set]
+            + ([] if a.checkpoint is None else ["--checkpoint", str(a.checkpoint)]),
             env=dict(os.environ, NUMBA_NUM_THREADS=str(threads)),
             capture_output=True,
             text=True,
@@ -99,7 +128,7 @@ def main(argv=None) -> int:
     # kernels and its peak memory is the simulation's, not the compiler's
     child(2.5e-4, 1, 1)
     results = []
-    for dx in a.dx:
+    for dx in a.dx if a.checkpoint is None else a.dx[:1]:
         for th in a.threads:
             r = child(dx, a.steps, th)
             results.append(r)

@@ -358,6 +358,52 @@ def test_thread_count_does_not_change_results(reference, settle_toml, tmp_path, 
     _assert_same_outputs(reference, tmp_path / "d")
 
 
+def test_resort_returns_the_permutation_it_applied_to_every_particle_array(settle_toml):
+    """`ParticleSystem.resort` (parallel, through reused buffers) moves every particle array
+    as ``a[perm]`` would, keeps fluid before solid, and returns that permutation."""
+    from rigidsph.solver.system import PARTICLE_ARRAYS
+
+    sim = Simulation(Case.from_toml(settle_toml).resolved, None)
+    s = sim.system
+    rng = np.random.default_rng(2)
+    shuffle = np.concatenate([rng.permutation(s.nf), s.nf + rng.permutation(s.n - s.nf)])
+    for k in PARTICLE_ARRAYS:  # a shuffled state, so that the re-sort has work to do
+        a = getattr(s, k)
+        a[...] = a[shuffle]
+    before = {k: getattr(s, k).copy() for k in PARTICLE_ARRAYS}
+    perm = s.resort()
+    assert np.array_equal(np.sort(perm[: s.nf]), np.arange(s.nf))
+    assert np.array_equal(np.sort(perm[s.nf :]), np.arange(s.nf, s.n))
+    assert not np.array_equal(perm, np.arange(s.n))
+    for k in PARTICLE_ARRAYS:
+        assert np.array_equal(getattr(s, k), before[k][perm]), k
+
+
+def test_carrying_the_candidates_over_a_resort_changes_no_result(settle_toml, monkeypatch):
+    """A re-sort renames the neighbour search's candidates (`NeighbourSearch.permute`)
+    instead of forcing a cell search. Against the same run with the search forced at every
+    re-sort (``permute`` a no-op), every particle and body value agrees bit for bit, with
+    fewer cell searches."""
+    case = Case.from_toml(settle_toml, overrides={"numerics.resort_interval": 3})
+
+    def run(carry: bool):
+        sim = Simulation(case.resolved, None)
+        if not carry:
+            monkeypatch.setattr(sim.stepper.search, "permute", lambda perm, version: None)
+        sim.advance(1.0, max_steps=40)
+        monkeypatch.undo()
+        s = sim.system
+        state = [s.x, s.v, s.rho, s.p, s.vol, s.solids.center, s.solids.velocity]
+        return [a.copy() for a in state], sim.stepper.search
+
+    carried, with_carry = run(True)
+    searched, without = run(False)
+    for a, b in zip(carried, searched, strict=True):
+        assert np.array_equal(a, b)
+    assert with_carry.carried == 13 and without.carried == 0  # re-sorts at steps 3, 6, …, 39
+    assert with_carry.searches < without.searches
+
+
 # -------------------------------------------------------------------- instability detection
 def _blowup_case(tmp_path: Path) -> Case:
     toml = SETTLE_TOML.replace("end = 0.004", "end = 0.006").replace(

@@ -494,7 +494,9 @@ def _rows_sorted(nl):
 @pytest.mark.parametrize("periodic", [False, True])
 def test_skin_search_gives_the_fresh_pairs_as_particles_move(dim, periodic):
     """With a Verlet skin the candidates (within h + skin) are searched only when some
-    particle has moved more than skin/2 since, or when ``version`` changes. At every build
+    particle has moved more than skin/2 since (relative to the common translation that
+    makes that least, of none and the centre of the displacements' range), or when
+    ``version`` changes. At every build
     the pairs are exactly those of a fresh search at the current positions — the same set,
     with each row in ascending j and the same pair data bit for bit — while most builds
     reuse the candidates. The shifting geometry agrees to round-off (its sums run in another
@@ -513,7 +515,8 @@ def test_skin_search_gives_the_fresh_pairs_as_particles_move(dim, periodic):
         version = step // 8  # one reordering of the caller's arrays, at step 8
         x = x + rng.uniform(-0.05, 0.05, x.shape) * skin / np.sqrt(dim)  # a drift
         if step == 4:
-            x[7] += 0.6 * skin / np.sqrt(dim)  # one particle jumps by more than skin/2
+            x[7] += 1.2 * skin / np.sqrt(dim)  # one particle jumps by more than skin/2
+            # from the centre of the displacements' range (which it moves by half its jump)
         if periodic:
             x = x - np.floor(x)  # wrapped positions: the displacement test uses the image
         if xref is None or version != vref:
@@ -522,7 +525,8 @@ def test_skin_search_gives_the_fresh_pairs_as_particles_move(dim, periodic):
             e = x - xref
             if periodic:
                 e -= np.round(e)
-            moved = np.sqrt((e * e).sum(axis=1)).max()
+            u = 0.5 * (e.min(axis=0) + e.max(axis=0))  # a common translation moves no pair
+            moved = min(np.sqrt((e * e).sum(axis=1)).max(), np.sqrt(((e - u) ** 2).sum(1)).max())
         if moved > 0.5 * skin:
             expected += 1
             xref, vref = x.copy(), version
@@ -549,7 +553,8 @@ def test_skin_search_gives_the_fresh_pairs_as_particles_move(dim, periodic):
 
 def test_skin_finds_a_pair_that_closed_by_almost_the_whole_skin():
     """Two particles found at h + 0.95 skin that then approach each other by 0.49 skin each
-    (less than skin/2: no new search) are within h and must be a pair."""
+    (less than skin/2, also from the centre of their displacements: no new search) are
+    within h and must be a pair."""
     h, skin = 0.2, 0.05
     x = np.array([[0.0, 0.0], [h + 0.95 * skin, 0.0], [5.0, 5.0]])
     search = NeighbourSearch(2, h, skin=skin)
@@ -558,7 +563,9 @@ def test_skin_finds_a_pair_that_closed_by_almost_the_whole_skin():
     nl = search.build(x2)
     assert search.searches == 1
     assert nl.n_pairs == 2 and sorted(nl.nbr.tolist()) == [0, 1]
-    x3 = x2 + np.array([[0.0, 0.0], [-0.02 * skin, 0.0], [0.0, 0.0]])  # 0.51 skin: search
+    # particle 1 at −0.53 skin, 0.51 skin from the centre of the range [−0.53, 0.49] skin
+    # of the displacements: the two may now have closed by more than the skin, a search
+    x3 = x2 + np.array([[0.0, 0.0], [-0.04 * skin, 0.0], [0.0, 0.0]])
     search.build(x3)
     assert search.searches == 2
 
@@ -595,3 +602,127 @@ def test_solver_skin_is_the_case_fraction_of_h_or_none_on_a_short_periodic_axis(
     assert search_skin(pr([1.0, 0.0])) == pytest.approx(0.02)
     assert search_skin(pr([0.44, 0.0])) == 0.0  # 0.44 ≤ 2 (h + skin): a search every step
     assert search_skin(pr([1.0, 0.0], 0.0)) == 0.0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_permute_carries_the_candidates_over_to_a_new_order(dim, periodic):
+    """After the caller reorders its particles (`NeighbourSearch.permute`), the next builds
+    search no cells, and their pairs are those of a search made afresh in the new order:
+    the same rows in ascending j, the same pair data bit for bit — also as the particles go
+    on moving, and after a second reordering on top of the first."""
+    rng = np.random.default_rng([53, dim, periodic])
+    h, skin = 0.2, 0.05
+    n = 300 if dim == 2 else 500
+    x = rng.random((n, dim))
+    box = np.ones(dim) if periodic else None
+    carried = NeighbourSearch(dim, h, box, skin=skin)
+    carried.width = 256
+    carried.build(x, None, 0)
+    assert carried.searches == 1
+    for version in (1, 2):
+        perm = rng.permutation(n)
+        x = x[perm]
+        carried.permute(perm, version)
+        for _ in range(3):
+            x = x + rng.uniform(-0.02, 0.02, x.shape) * skin / np.sqrt(dim)  # < skin/2 in all
+            if periodic:
+                x = x - np.floor(x)
+            nl = carried.build(x, None, version)
+            fresh = NeighbourSearch(dim, h, box, skin=skin)
+            fresh.width = 256
+            ref = fresh.build(x, None, version)
+            assert np.array_equal(nl.start, ref.start) and np.array_equal(nl.nbr, ref.nbr)
+            for got, want in zip((nl.dx, nl.fw, nl.ir2), (ref.dx, ref.fw, ref.ir2), strict=True):
+                assert np.array_equal(got, want)
+            check_against_brute_force(nl, x, h, box, kdtree=False)
+    assert carried.searches == 1 and carried.carried == 2
+    # a version changed without permute still means a search
+    carried.build(x, None, 3)
+    assert carried.searches == 2
+
+
+def test_permute_keeps_nothing_without_a_skin_or_before_the_first_search():
+    x = np.random.default_rng(5).random((50, 2))
+    perm = np.arange(50)[::-1].copy()
+    for search in (NeighbourSearch(2, 0.2), NeighbourSearch(2, 0.2, skin=0.05)):
+        search.permute(perm, 1)  # nothing found yet: nothing to carry
+        assert search.carried == 0
+        search.build(x[perm], None, 1)
+        assert search.searches == 1
+    plain = NeighbourSearch(2, 0.2)
+    plain.build(x, None, 1)
+    plain.permute(perm, 2)  # no candidates kept without a skin: every build searches
+    plain.build(x[perm], None, 2)
+    assert plain.carried == 0 and plain.searches == 2
+
+
+def test_permute_rows_in_place_follows_every_cycle():
+    """The in-place row permutation of the candidate buffer equals buf[perm], for a
+    permutation with fixed points, 2-cycles and one long cycle."""
+    from rigidsph.numerics.neighbours import _permute_rows_in_place
+
+    rng = np.random.default_rng(11)
+    n, w = 40, 7
+    buf = rng.integers(0, 1000, (n, w)).astype(np.int32)
+    perm = np.arange(n)
+    perm[[3, 4]] = [4, 3]
+    perm[10:30] = rng.permutation(np.arange(10, 30))
+    want = buf[perm]
+    _permute_rows_in_place(perm, buf, np.empty(w, np.int32))
+    assert np.array_equal(buf, want)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_skin_a_common_translation_needs_no_search(periodic):
+    """All particles carried along by 3 skins (a uniform flow) change no distance: the
+    candidates still serve, and the pairs are those of a fresh search. A relative motion of
+    just over the skin between two particles then forces a search, and just under it does
+    not."""
+    rng = np.random.default_rng([59, periodic])
+    h, skin, n = 0.2, 0.05, 300
+    x = rng.random((n, 2))
+    box = np.ones(2) if periodic else None
+    search = NeighbourSearch(2, h, box, skin=skin)
+    search.width = 256
+    search.build(x, None, 0)
+    for k in range(1, 4):
+        y = x + k * skin * np.array([0.6, 0.8])  # |shift| = k skin
+        if periodic:
+            y = y - np.floor(y)
+        nl = search.build(y, None, 0)
+        assert search.searches == 1
+        check_against_brute_force(nl, y, h, box, kdtree=False)
+    for off, searches in ((0.49, 1), (0.51, 2)):
+        z = y.copy()
+        z[0, 0] += off * skin  # off skins away from the common motion
+        z[1, 0] -= off * skin  # and the other way: 2 off skins relative to particle 0
+        if periodic:
+            z = z - np.floor(z)
+        nl = search.build(z, None, 0)
+        assert search.searches == searches
+        check_against_brute_force(nl, z, h, box, kdtree=False)
+
+
+def test_displacement_measures_plain_and_centred():
+    """`_max_displacement2` is the largest displacement; `_centred_displacement2` the
+    largest distance from the centre of the displacements' range: smaller for a common
+    drift, as large for displacements spread around 0 (the search uses the smaller)."""
+    from rigidsph.numerics.dims import wrap_tag
+    from rigidsph.numerics.neighbours import _centred_displacement2, _max_displacement2
+
+    box = np.zeros(3)
+    ref = np.zeros((4, 2))
+    tag = wrap_tag(box[:2])
+
+    def both(x, r):
+        u = np.empty(3)
+        return _max_displacement2(tag, x, r, box, u), _centred_displacement2(tag, x, r, box, u)
+
+    around = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])  # centre (0, 0)
+    assert both(around, ref) == (1.0, 1.0)
+    spread = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 1.0], [0.0, -1.0]])  # centre (0, 0)
+    assert both(spread, ref) == (2.0, 2.0)  # |(-1, 1)|²
+    drift = np.array([[5.0, 0.0], [5.0, 1.0], [6.0, 0.0], [6.0, 1.0]])  # centre (5.5, 0.5)
+    assert both(drift, ref) == (37.0, 0.5)
+    assert both(ref[:0], ref[:0]) == (0.0, 0.0)

@@ -11,6 +11,7 @@ from rigidsph.solver.scans import (
     count_flagged,
     in_box,
     max_norm,
+    max_norms,
     reciprocal,
     scan_fluid,
 )
@@ -24,6 +25,14 @@ def test_max_norm_is_numpys(dim, n):
     v[n:] = 1e3
     ref = float(np.sqrt((v[:n] ** 2).sum(axis=1).max())) if n else 0.0
     assert max_norm(v, n) == ref
+
+
+@pytest.mark.parametrize("n, m", [(0, 0), (5, 0), (0, 5), (SCAN_BLOCK + 3, 7), (9, 2 * SCAN_BLOCK)])
+def test_max_norms_are_two_max_norms(n, m):
+    rng = np.random.default_rng([4, n, m])
+    v = rng.normal(size=(max(n, m) + 5, 2))
+    a = rng.normal(size=(max(n, m) + 5, 2))
+    assert max_norms(v, n, a, m) == (max_norm(v, n), max_norm(a, m))
 
 
 def fluid(n, dim, seed):
@@ -86,6 +95,19 @@ def test_scan_fluid_matches_the_numpy_checks(dim):
     assert both(x, v, rho)[0] == 2 * SCAN_BLOCK + 1
     x[5, dim - 1] = -np.inf
     assert both(x, v, rho)[0] == 5
+
+
+def test_scan_fluid_finite_values_whose_sum_overflows_are_not_flagged():
+    """The fast path of a block sums each particle's values; finite values too large for
+    that sum send the block to the particle-by-particle scan, which finds them finite."""
+    n, dim = 2 * SCAN_BLOCK + 5, 2
+    x, v, rho = fluid(n, dim, 1)
+    lower, upper, walled = np.zeros(dim), np.ones(dim), np.array([False, True])
+    v[SCAN_BLOCK + 4] = 1.5e308  # v0 + v1 overflows to inf
+    rho[SCAN_BLOCK + 9] = 1300.0
+    got = scan_fluid(n, v, rho, x, 1000.0, lower, upper, 0.01, walled)
+    assert tuple(got) == reference(n, v, rho, x, 1000.0, lower, upper, 0.01, walled)
+    assert got[0] == -1 and got[1] == SCAN_BLOCK + 9
 
 
 @pytest.mark.parametrize("dim", [2, 3])

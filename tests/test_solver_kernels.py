@@ -108,7 +108,9 @@ def test_weighted_passes_are_the_consistent_operators_of_the_raw_pairs(dim):
     p = rng.normal(size=n)
     rho = 1000.0 * (1.0 + 0.01 * rng.normal(size=n))
     gp, dc = np.empty((n, 1, dim)), np.empty(n)
-    K.pressure_pass_kernel(dimt, 0, n, *geo, wf, wl, B, rho, p, gp, dc)
+    inv = np.empty(n)
+    K.pressure_pass_kernel(dimt, 0, n, *geo, wf, wl, B, rho, p, gp, dc, inv)
+    assert np.array_equal(inv, 1.0 / rho)  # the reciprocals the rates kernel reads
     pref = np.empty((n, 1, dim))
     gradient_kernel(dimt, 0, n, *nl.pairs, vol, B, p[:, None], pref)
     close(gp, pref)

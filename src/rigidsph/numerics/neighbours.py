@@ -296,15 +296,18 @@ def _pair_pass(
                         q0 = cell_start[kc]
                         q1 = cell_start[kc + 1]
                     for q in range(np.uint64(q0), np.uint64(q1)):  # numerics.indexing
-                        d0 = xi0 - (xs[q, 0] + s0)
+                        # (x_i − x_j) − s: the arithmetic of `_min_image`, and exactly
+                        # antisymmetric in i, j, so a pair at r = h to round-off across a
+                        # periodic boundary is found from both ends or from neither
+                        d0 = (xi0 - xs[q, 0]) - s0
                         r2 = d0 * d0
                         d1 = 0.0
                         d2 = 0.0
                         if d > 1:
-                            d1 = xi1 - (xs[q, 1] + s1)
+                            d1 = (xi1 - xs[q, 1]) - s1
                             r2 += d1 * d1
                         if d > 2:
-                            d2 = xi2 - (xs[q, 2] + s2)
+                            d2 = (xi2 - xs[q, 2]) - s2
                             r2 += d2 * d2
                         if r2 < h2:
                             j = order[q]
@@ -396,7 +399,15 @@ def _count_candidates(dimt, wrapt, x, box, h, ncand, buf, start):
 @njit(cache=True, parallel=True)
 def _store_candidates(dimt, wrapt, x, box, h, ncand, buf, start, nbr, dxp, fwp, ir2p, geom):
     """Store the pairs of row i: its skin candidates now closer than h, in candidate order,
-    with the pair data and shifting geometry of `_store_from_buffer`."""
+    with the pair data and shifting geometry of `_store_from_buffer`.
+
+    Without a branch on the distance test: every candidate is written at the row's next
+    free slot, which advances only when the candidate lies within h (a rejected one is
+    overwritten by the next), and the shifting sums keep their values for a rejected one
+    (a select, not a jump). A rejected candidate was a mispredicted branch about one time
+    in seven; now it costs its arithmetic. The loop ends when the row's
+    ``start[i + 1] − start[i]`` pairs (`_count_candidates`) are stored, so no write leaves
+    the row."""
     n = x.shape[0]
     want_geom = geom.shape[0] > 0
     h2 = h * h
@@ -406,36 +417,136 @@ def _store_candidates(dimt, wrapt, x, box, h, ncand, buf, start, nbr, dxp, fwp, 
         d = len(dimt)
         wrap = len(wrapt) > 0
         p0 = np.uint64(start[i])  # unsigned indices: numerics.indexing
+        end = np.uint64(start[i + 1])
         p = p0
+        k = np.uint32(0)
         acc = (0.0, 0.0, 0.0, 0.0)
-        for k in range(np.uint32(ncand[i])):
+        while p < end:
             j = as_index(buf[i, k])
+            k += np.uint32(1)
             d0, d1, d2, r2 = _min_image(i, j, x, box, d, wrap)
-            if r2 < h2:
-                acc = _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
-                p += np.uint64(1)
+            inside = r2 < h2
+            added = _store_pair(p, j, d0, d1, d2, r2, d, inv_h, c20, nbr, dxp, fwp, ir2p, acc)
+            acc = added if inside else acc
+            p += np.uint64(1) if inside else np.uint64(0)
         if want_geom:
             _store_geom(geom, i, d, p - p0, acc)
 
 
+@njit(cache=True, inline="always")
+def _sort_row(buf, i, m):
+    """Sort ``buf[i, :m]`` in place (insertion sort: rows are short and nearly sorted
+    already, the particles being kept in cell order)."""
+    for k in range(1, m):
+        v = buf[i, k]
+        q = k - 1
+        while q >= 0 and buf[i, q] > v:
+            buf[i, q + 1] = buf[i, q]
+            q -= 1
+        buf[i, q + 1] = v
+
+
 @njit(cache=True, parallel=True)
 def _sort_rows(buf, ncand):
-    """Sort each row's candidates ``buf[i, :ncand[i]]`` by particle index (insertion sort:
-    rows are short and nearly sorted already, the particles being kept in cell order)."""
+    """Sort each row's candidates ``buf[i, :ncand[i]]`` by particle index."""
     for i in prange(buf.shape[0]):
-        for k in range(1, ncand[i]):
-            v = buf[i, k]
-            m = k - 1
-            while m >= 0 and buf[i, m] > v:
-                buf[i, m + 1] = buf[i, m]
-                m -= 1
-            buf[i, m + 1] = v
+        _sort_row(buf, i, ncand[i])
+
+
+@njit(cache=True)
+def _permute_rows_in_place(perm, buf, row):
+    """Row k of ``buf`` ← its row perm[k], for every k, in place along the cycles of the
+    permutation (one row of scratch ``row``; the candidate buffer is not copied, so that
+    the peak memory stays that of a step)."""
+    n = buf.shape[0]
+    done = np.zeros(n, np.bool_)
+    for s in range(n):
+        if done[s]:
+            continue
+        done[s] = True
+        if perm[s] == s:
+            continue
+        row[:] = buf[s, :]
+        k = s
+        while perm[k] != s:
+            src = perm[k]
+            buf[k, :] = buf[src, :]
+            done[src] = True
+            k = src
+        buf[k, :] = row
 
 
 @njit(cache=True, parallel=True)
-def _max_displacement2(wrapt, x, x_ref, box):
+def _relabel_rows(inv, buf, ncand):
+    """Candidates renamed by the particles' new indices (old j → inv[j]), each row then
+    sorted again by index."""
+    for i in prange(buf.shape[0]):
+        m = ncand[i]
+        for k in range(m):
+            buf[i, k] = inv[buf[i, k]]
+        _sort_row(buf, i, m)
+
+
+@njit(cache=True, inline="always")
+def _displacement(i, a, x, x_ref, box, wrap):
+    """Component a of x_i − x_ref,i, with the minimum image on a periodic axis."""
+    e = x[i, a] - x_ref[i, a]
+    if wrap and box[a] > 0.0:
+        e -= box[a] * np.round(e / box[a])
+    return e
+
+
+@njit(cache=True, parallel=True)
+def _max_displacement2(wrapt, x, x_ref, box, centre):
     """max_i |x_i − x_ref,i|² with the minimum image on periodic axes (``wrapt``:
-    `dims.wrap_tag`)."""
+    `dims.wrap_tag`), the classic Verlet rule's measure of how far the particles moved;
+    ``centre`` (3,) receives the centre of the displacements' bounding box, for
+    `_centred_displacement2`."""
+    n, d = x.shape
+    wrap = len(wrapt) > 0
+    nblk = (n + 4095) // 4096
+    part = np.zeros((nblk, 7))
+    for b in prange(nblk):
+        m = 0.0
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        for i in range(b * 4096, min(n, (b + 1) * 4096)):
+            e0 = _displacement(i, 0, x, x_ref, box, wrap)
+            s2 = e0 * e0
+            lo0 = min(lo0, e0)
+            hi0 = max(hi0, e0)
+            if d > 1:
+                e1 = _displacement(i, 1, x, x_ref, box, wrap)
+                s2 += e1 * e1
+                lo1 = min(lo1, e1)
+                hi1 = max(hi1, e1)
+            if d > 2:
+                e2 = _displacement(i, 2, x, x_ref, box, wrap)
+                s2 += e2 * e2
+                lo2 = min(lo2, e2)
+                hi2 = max(hi2, e2)
+            m = max(m, s2)
+        part[b, 0] = m
+        part[b, 1] = lo0
+        part[b, 2] = lo1
+        part[b, 3] = lo2
+        part[b, 4] = hi0
+        part[b, 5] = hi1
+        part[b, 6] = hi2
+    centre[:] = 0.0
+    if nblk == 0:
+        return 0.0
+    for a in range(d):
+        centre[a] = 0.5 * (part[:, 1 + a].min() + part[:, 4 + a].max())
+    return part[:, 0].max()
+
+
+@njit(cache=True, parallel=True)
+def _centred_displacement2(wrapt, x, x_ref, box, centre):
+    """max_i |x_i − x_ref,i − u|², u = ``centre`` (from `_max_displacement2`): how far the
+    particles moved relative to one common translation, which changes no distance. A body
+    settling through fluid beside walls at rest moves its neighbourhood while the rest
+    stays: this is then about half of the plain measure."""
     n, d = x.shape
     wrap = len(wrapt) > 0
     nblk = (n + 4095) // 4096
@@ -445,9 +556,7 @@ def _max_displacement2(wrapt, x, x_ref, box):
         for i in range(b * 4096, min(n, (b + 1) * 4096)):
             s2 = 0.0
             for a in range(d):
-                e = x[i, a] - x_ref[i, a]
-                if wrap and box[a] > 0.0:
-                    e -= box[a] * np.round(e / box[a])
+                e = _displacement(i, a, x, x_ref, box, wrap) - centre[a]
                 s2 += e * e
             m = max(m, s2)
         part[b] = m
@@ -462,9 +571,10 @@ class NeighbourSearch:
     With ``skin`` > 0 (a Verlet skin, a length) the cell search runs only now and then: it
     records every particle's candidates closer than h + skin, and each build keeps those of
     them now closer than h. The candidates are searched again when some particle has moved
-    more than skin/2 since (two particles then cannot have closed by more than the skin, so
-    no pair is missed), when the particle count changes, or when ``version`` changes (the
-    caller's count of reorderings of its particle arrays). Each row's candidates are sorted
+    more than skin/2 since, relative to a common translation (`_centred_displacement2`; two
+    particles then cannot have closed by more than the skin, so no pair is missed), when the particle count changes, or when ``version`` changes (the
+    caller's count of reorderings of its particle arrays) without a call to `permute`,
+    which carries the candidates over to the new order instead. Each row's candidates are sorted
     by particle index, so the pairs are those of a fresh search in ascending j whenever the
     candidates were found: a run resumed from a checkpoint (which searches afresh) repeats
     the uninterrupted run bit for bit. Against a search at every build (whose rows are in
@@ -493,6 +603,8 @@ class NeighbourSearch:
         self._ncand = np.empty(0, dtype=np.int32)  # candidates per particle (skin only)
         self._xref = np.empty((0, dim))  # positions at the last candidate search (skin only)
         self.searches = 0  # cell searches run (with a skin: candidate searches)
+        self.carried = 0  # reorderings whose candidates were carried over (`permute`)
+        self._centre = np.zeros(3)  # centre of the displacements (`_max_displacement2`)
 
     def _ensure(self, n: int):
         if n != self._n or self._buf.shape[1] != self.width:
@@ -595,7 +707,35 @@ class NeighbourSearch:
         if self._n != x.shape[0] or self._version != version or self._xref.shape != x.shape:
             return True  # (also before the first search: _xref has no rows)
         half = 0.5 * self.skin
-        return _max_displacement2(self._wrapt, x, self._xref, self.box) > half * half
+        # two particles have closed by at most twice the distance any particle has moved
+        # relative to a common translation (none, or the centre of the displacements)
+        args = (self._wrapt, x, self._xref, self.box, self._centre)
+        if _max_displacement2(*args) <= half * half:
+            return False
+        return _centred_displacement2(*args) > half * half
+
+    def permute(self, perm: np.ndarray, version) -> None:
+        """The caller has reordered its particle arrays (new index k = old index perm[k])
+        and now counts ``version``. With a skin, the candidates found so far are carried
+        over, renamed and their rows sorted again by index, so the next build needs no
+        cell search: a candidate set is a set of particles, whatever their numbering, and
+        the pairs a build keeps from it are the same, in ascending j, as after a search —
+        the results are unchanged bit for bit (tests/test_neighbours.py). Without a skin,
+        or before the first search, nothing is kept and the next build searches."""
+        perm = np.asarray(perm, dtype=np.int64)
+        n = perm.shape[0]
+        if self.skin <= 0.0 or self._version is None or self._xref.shape[0] != n:
+            return
+        if self._n != n or self._ncand.shape[0] != n:
+            return
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        _permute_rows_in_place(perm, self._buf, np.empty(self._buf.shape[1], np.int32))
+        self._ncand[...] = self._ncand[perm]
+        _relabel_rows(inv, self._buf, self._ncand)
+        self._xref[...] = self._xref[perm]
+        self._version = version
+        self.carried += 1
 
     def _build_from_candidates(self, x: np.ndarray, geom: np.ndarray, version) -> NeighbourList:
         """`build` with a Verlet skin (class docstring)."""

@@ -22,7 +22,7 @@ from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
 from ..physics.shapes import rotate, to_body
 from . import kernels as K
-from .scans import count_flagged, in_box, max_norm, reciprocal
+from .scans import count_flagged, in_box
 from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
@@ -42,11 +42,15 @@ def search_skin(pr) -> float:
 
 
 @njit(cache=True, parallel=True)
-def _axpy_state(lo, hi, v0, rho0, dvdt, drhodt, dt, v, rho, momentum_hi):
-    """v = v0 + dt·dvdt for i < momentum_hi, ρ = ρ0 + dt·dρ/dt for i in [lo, hi)."""
+def _axpy_state(lo, hi, v0, rho0, dvdt, drhodt, dt, v, rho, momentum_hi, eos, p):
+    """v = v0 + dt·dvdt for i < momentum_hi, ρ = ρ0 + dt·dρ/dt for i in [lo, hi), and
+    the pressure of the equation of state (s4) from the new ρ, ``eos`` = (P0, c², ρ0) (the
+    values of `ParticleSystem.eos`, in the same pass)."""
     d = v.shape[1]
+    p0, c2, rho_ref = eos
     for i in prange(lo, hi):
         rho[i] = rho0[i] + dt * drhodt[i]
+        p[i] = p0 + c2 * (rho[i] - rho_ref)
         if i < momentum_hi:
             for a in range(d):
                 v[i, a] = v0[i, a] + dt * dvdt[i, a]
@@ -54,8 +58,10 @@ def _axpy_state(lo, hi, v0, rho0, dvdt, drhodt, dt, v, rho, momentum_hi):
 
 @njit(cache=True, parallel=True)
 def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box):
-    """Corrector: V^(n+1) = V^n + Δt (a* + a**)/2 (= (V* + V**)/2), ρ likewise; r += Δt V."""
+    """Corrector: V^(n+1) = V^n + Δt (a* + a**)/2 (= (V* + V**)/2), ρ likewise; r += Δt V.
+    Returns max_i<nf |V_i^(n+1)| (the value of `scans.max_norm`, for the shifting)."""
     d = v.shape[1]
+    m = 0.0
     for i in prange(nrho):
         rho[i] = rho0[i] + 0.5 * dt * (dr1[i] + dr2[i])
         if i < nf:
@@ -65,14 +71,21 @@ def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box
                 if box[a] > 0.0:
                     xa -= box[a] * np.floor(xa / box[a])
                 x[i, a] = xa
+            s2 = v[i, 0] * v[i, 0]
+            for a in range(1, d):
+                s2 += v[i, a] * v[i, a]
+            m = max(m, s2)
+    return np.sqrt(m)
 
 
 @njit(cache=True, parallel=True)
-def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
+def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box, eos, p, mass, vol):
     """Particle shifting (METHOD §8): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric
     part is ``shift`` on entry, from the step's neighbour search; on return it holds δr_i),
     r̄_i the mean neighbour distance, coef = β V_max Δt; then φ_i += δr_i·⟨∇φ⟩_i for V and ρ
-    (∇ρ = ∇P/c²)."""
+    (∇ρ = ∇P/c²). Then, in the same pass, P and ω = m/ρ from the shifted ρ (s4, ``eos`` =
+    (P0, c², ρ0): the values of `ParticleSystem.eos` with ``volume``)."""
+    p0, c2_eos, rho_ref = eos
     for i in prange(nf):
         d = len(dimt)  # compile-time dimension (see numerics.dims)
         s0 = shift[i, 0] * coef
@@ -96,6 +109,8 @@ def _apply_shift(dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box):
             if box[a] > 0.0:
                 xa -= box[a] * np.floor(xa / box[a])
             x[i, a] = xa
+        p[i] = p0 + c2_eos * (rho[i] - rho_ref)
+        vol[i] = mass[i] / rho[i]
 
 
 class PhaseTimer:
@@ -153,9 +168,16 @@ class Stepper:
         self.contact = contact  # callable(system) -> (force (S,d), torque (S,)) or None
         self.timer = PhaseTimer()
         self.pairs_total = 0
-        self.singular_count = 0
         self.clearance_corrections = 0
         self.nl = None
+
+    def reordered(self, perm: np.ndarray) -> None:
+        """The particle arrays were just re-sorted (new index k = old index perm[k],
+        `ParticleSystem.resort`): the neighbour search renames its candidates instead of
+        searching again (`NeighbourSearch.permute`). The stepper's own per-particle arrays
+        need nothing: each step writes them before it reads them, except ``dv[1]``, of
+        which only the largest norm is read (`Simulation.dt`)."""
+        self.search.permute(perm, self.sys.sort_count)
 
     # ------------------------------------------------------------------ rates
     def _rates(self, stage: int, dt: float, t: float, velocity_done: bool = False) -> None:
@@ -202,12 +224,11 @@ class Stepper:
             s.rho[nf:] = self.rho_out[nf:]
             t0 = tm.add("wall_pressure", t0)
         K.pressure_pass_kernel(
-            self.dimt, 0, n, *geo, wf, wl, self.B, s.rho, s.p, self.gradp, self.dcomp
-        )
+            self.dimt, 0, n, *geo, wf, wl, self.B, s.rho, s.p, self.gradp, self.dcomp,
+            self.inv_rho,
+        )  # fmt: skip
         t0 = tm.add("pressure_pass", t0)
         dv, dr = self.dv[stage], self.drho[stage]
-
-        reciprocal(s.rho, self.inv_rho)
 
         def rates(lo, hi, modified, momentum):
             K.rates_kernel(
@@ -412,8 +433,10 @@ class Stepper:
         self._rates(0, dt, t, velocity_done=True)
         A1, al1 = self._body_accel()
         t0 = time.perf_counter()
-        _axpy_state(0, nrho, self.v0, self.rho0, self.dv[0], self.drho[0], dt, s.v, s.rho, nf)
-        s.eos(0, nrho)
+        eos = (pr.p0, pr.c * pr.c, pr.rho0)
+        _axpy_state(
+            0, nrho, self.v0, self.rho0, self.dv[0], self.drho[0], dt, s.v, s.rho, nf, eos, s.p
+        )
         sol.velocity[free] = st0["velocity"][free] + dt * A1[free]
         sol.omega[free] = st0["omega"][free] + dt * al1[free]
         sol.accel[free] = A1[free]
@@ -425,7 +448,7 @@ class Stepper:
         self._rates(1, dt, t + dt)
         A2, al2 = self._body_accel()
         t0 = time.perf_counter()
-        _average_and_move(
+        vmax = _average_and_move(
             nf,
             nrho,
             self.v0,
@@ -457,28 +480,25 @@ class Stepper:
                 sol.center[k] = st0["center"][k] + dt * sol.velocity[k]
                 sol.angle[k] = st0["angle"][k] + dt * sol.omega[k]
         t0 = tm.add("update", t0)
+        eos_done = 0  # particles whose P and ω are already those of their new ρ
         if shifting:
-            vmax = max_norm(s.v, nf)
             coef = pr.beta * vmax * dt
             if coef > 0.0:
                 _apply_shift(
-                    self.dimt,
-                    nf,
-                    coef,
-                    self.shift,
-                    self.gradv,
-                    self.gradp,
-                    pr.c * pr.c,
-                    s.x,
-                    s.v,
-                    s.rho,
-                    self.box,
-                )
+                    self.dimt, nf, coef, self.shift, self.gradv, self.gradp, pr.c * pr.c,
+                    s.x, s.v, s.rho, self.box, eos, s.p, s.mass, s.vol,
+                )  # fmt: skip
+                eos_done = nf
             else:
                 self.shift[:nf] = 0.0
             t0 = tm.add("shifting", t0)
         self._solid_kinematics(True)
         self._keep_clear()
-        s.eos(0, nrho, volume=True)
-        self.singular_count = int(count_flagged(self.flag, FLAG_B | FLAG_BHAT))
+        if nrho > eos_done:
+            s.eos(eos_done, nrho, volume=True)
         tm.add("update", t0)
+
+    @property
+    def singular_count(self) -> int:
+        """Particles of the last step whose B or B̂ was singular (and replaced by I)."""
+        return int(count_flagged(self.flag, FLAG_B | FLAG_BHAT))

@@ -364,14 +364,20 @@ def correction_velocity_kernel(
 
 
 @njit(cache=True, parallel=True)
-def pressure_pass_kernel(dimt, lo, hi, start, nbr, dx, wf, wl, B, rho, p, gradp_out, dcomp_out):
+def pressure_pass_kernel(
+    dimt, lo, hi, start, nbr, dx, wf, wl, B, rho, p, gradp_out, dcomp_out, inv_rho_out
+):
     """⟨∇P⟩ (s5) and D_compact (s18) for particles in [lo, hi), one loop.
 
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
     linear in ⟨∇P⟩_i is accumulated as a vector and contracted once ⟨∇P⟩_i is known.
-    ``wf``, ``wl``: the pair weights of the module docstring (wl carries B̂_i).
+    ``wf``, ``wl``: the pair weights of the module docstring (wl carries B̂_i). Also
+    ``inv_rho_out[i]`` = 1/ρ_i, which `rates_kernel` reads per pair (when it has rows).
     """
+    want_inv = inv_rho_out.shape[0] > 0
     for i in prange(lo, hi):
+        if want_inv:
+            inv_rho_out[i] = 1.0 / rho[i]
         d = len(dimt)  # compile-time dimension (see numerics.dims)
         gp0 = 0.0
         gp1 = 0.0

@@ -33,6 +33,56 @@ def max_norm(v, n):
 
 
 @njit(cache=True, parallel=True)
+def max_norms(v, n, a, m):
+    """(max_i<n |v_i|, max_i<m |a_i|) in one parallel region: the values of two calls of
+    `max_norm` (the time step's two scans, `Simulation.dt`)."""
+    d = v.shape[1]
+    nblk = (max(n, m) + SCAN_BLOCK - 1) // SCAN_BLOCK
+    part = np.zeros((nblk, 2))
+    for b in prange(nblk):
+        mv = 0.0
+        ma = 0.0
+        for i in range(b * SCAN_BLOCK, min(max(n, m), (b + 1) * SCAN_BLOCK)):
+            if i < n:
+                s2 = v[i, 0] * v[i, 0]
+                for q in range(1, d):
+                    s2 += v[i, q] * v[i, q]
+                mv = max(mv, s2)
+            if i < m:
+                s2 = a[i, 0] * a[i, 0]
+                for q in range(1, d):
+                    s2 += a[i, q] * a[i, q]
+                ma = max(ma, s2)
+        part[b, 0] = mv
+        part[b, 1] = ma
+    if nblk == 0:
+        return 0.0, 0.0
+    return np.sqrt(part[:, 0].max()), np.sqrt(part[:, 1].max())
+
+
+@njit(cache=True, inline="always")
+def _scan_block(b, n, v, rho, x, rho0, lower, upper, tol, walled, bad, dev_i, dev_v, esc):
+    """The checks of `scan_fluid` for one block, particle by particle."""
+    d = x.shape[1]
+    for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
+        ok = np.isfinite(rho[i])
+        for a in range(d):
+            ok = ok and np.isfinite(v[i, a]) and np.isfinite(x[i, a])
+        if not ok:
+            if bad[b] < 0:
+                bad[b] = i
+            continue
+        dv = abs(rho[i] / rho0 - 1.0)
+        if dv > dev_v[b]:
+            dev_v[b] = dv
+            dev_i[b] = i
+        for a in range(d):
+            if walled[a] and esc[b, a] < 0:
+                if x[i, a] < lower[a] - tol or x[i, a] > upper[a] + tol:
+                    esc[b, a] = i
+
+
+@njit(cache=True, parallel=True)
 def scan_fluid(n, v, rho, x, rho0, lower, upper, tol, walled):
     """One pass over the first n (fluid) particles for the run checks. Returns
 
@@ -41,7 +91,12 @@ def scan_fluid(n, v, rho, x, rho0, lower, upper, tol, walled):
     * the first axis (−1: none) along which a particle lies outside [lower − tol,
       upper + tol], among the axes with ``walled[a]`` (not periodic), and the first such
       particle along it.
-    """
+
+    Each block first takes the fast way: the largest deviation, the extent of the block
+    along each axis, and s − s summed over the particles' values s (0 unless one of them
+    is NaN or ±inf, or their sum overflows). Only a block where that sum is not 0, or
+    whose extent leaves the domain, is scanned again particle by particle
+    (`_scan_block`); the answers are those of that scan for every block."""
     d = x.shape[1]
     nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
     bad = np.full(nblk, -1, np.int64)
@@ -49,22 +104,40 @@ def scan_fluid(n, v, rho, x, rho0, lower, upper, tol, walled):
     dev_v = np.full(nblk, -1.0)
     esc = np.full((nblk, d), -1, np.int64)
     for b in prange(nblk):
+        z = 0.0
+        m = -1.0
+        mi = -1
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
         for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
-            ok = np.isfinite(rho[i])
-            for a in range(d):
-                ok = ok and np.isfinite(v[i, a]) and np.isfinite(x[i, a])
-            if not ok:
-                if bad[b] < 0:
-                    bad[b] = i
-                continue
-            dv = abs(rho[i] / rho0 - 1.0)
-            if dv > dev_v[b]:
-                dev_v[b] = dv
-                dev_i[b] = i
-            for a in range(d):
-                if walled[a] and esc[b, a] < 0:
-                    if x[i, a] < lower[a] - tol or x[i, a] > upper[a] + tol:
-                        esc[b, a] = i
+            r = rho[i]
+            s = r + v[i, 0] + x[i, 0]
+            lo0 = min(lo0, x[i, 0])
+            hi0 = max(hi0, x[i, 0])
+            if d > 1:
+                s += v[i, 1] + x[i, 1]
+                lo1 = min(lo1, x[i, 1])
+                hi1 = max(hi1, x[i, 1])
+            if d > 2:
+                s += v[i, 2] + x[i, 2]
+                lo2 = min(lo2, x[i, 2])
+                hi2 = max(hi2, x[i, 2])
+            z += s - s
+            dv = abs(r / rho0 - 1.0)
+            if dv > m:
+                m = dv
+                mi = i
+        lo = (lo0, lo1, lo2)
+        hi = (hi0, hi1, hi2)
+        leaves = False
+        for a in range(d):
+            if walled[a] and (lo[a] < lower[a] - tol or hi[a] > upper[a] + tol):
+                leaves = True
+        if z != 0.0 or leaves:
+            _scan_block(b, n, v, rho, x, rho0, lower, upper, tol, walled, bad, dev_i, dev_v, esc)
+        else:
+            dev_v[b] = m
+            dev_i[b] = mi
     first_bad = -1
     best_i = -1
     best_v = -1.0

@@ -25,7 +25,7 @@ from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
 from ..physics import bodies as bd
 from ..physics.shapes import Disk, to_body
 from .integrator import PAIR_VISITS_PER_STEP, Stepper
-from .scans import max_norm, scan_fluid
+from .scans import in_box, max_norms, scan_fluid
 from .system import PARTICLE_ARRAYS, ParticleSystem, build_system
 from .timestep import stable_dt
 
@@ -173,10 +173,9 @@ class Simulation:
         pr = s.params
         if pr.dt_fixed > 0:
             return pr.dt_fixed
-        vmax = max_norm(s.v, s.n)
+        vmax, amax = max_norms(s.v, s.n, self.stepper.dv[1], s.nf)
         dt = stable_dt(pr.dx, pr.c, vmax, pr.nu, pr.cfl)
         # force criterion 0.25 √(h/|a|) for the fluid (Monaghan)
-        amax = max_norm(self.stepper.dv[1], s.nf)
         if amax > 0:
             dt = min(dt, 0.25 * math.sqrt(pr.h / amax))
         return dt
@@ -216,9 +215,10 @@ class Simulation:
         if self.step_count % 10 == 0:
             for k in sol.body_indices():
                 shp = sol.shapes[k]
-                near = np.nonzero(
-                    ((s.x[:nf] - sol.center[k]) ** 2).sum(1) < (shp.bounding_radius + pr.h) ** 2
-                )[0]
+                reach = shp.bounding_radius + pr.h
+                c = np.ascontiguousarray(sol.center[k], dtype=np.float64)
+                box = in_box(s.x, nf, c, reach)  # a superset, found in parallel
+                near = box[((s.x[box] - c) ** 2).sum(1) < reach**2]
                 if near.size == 0:
                     continue
                 sd = shp.signed_distance(to_body(s.x[near], sol.center[k], sol.angle[k]))
@@ -329,6 +329,11 @@ class Simulation:
         self.resumed_with = list(meta.get("resumed_with", []))
 
     # ------------------------------------------------------------------- loop
+    def _resort(self) -> None:
+        """Re-sort the particles by cell (every ``numerics.resort_interval`` steps) and let
+        the stepper's neighbour search carry its candidates over to the new order."""
+        self.stepper.reordered(self.system.resort())
+
     def advance(self, t_target: float, check: bool = True, max_steps: int | None = None) -> None:
         """Step (without writing outputs) until t reaches ``t_target`` exactly or max_steps."""
         k = 0
@@ -336,7 +341,7 @@ class Simulation:
         while self.t < t_target - tol:
             dt = min(self.dt(), t_target - self.t)
             if (self.step_count % self.system.params.resort_interval) == 0:
-                self.system.resort()
+                self._resort()
             self.stepper.step(dt, self.t)
             self.t += dt
             self.step_count += 1
@@ -409,7 +414,7 @@ class Simulation:
                     raise SimulationError(f"time step became {dt} at t = {self.t}")
                 t0 = timer.add("checks", w0)
                 if (self.step_count % self.system.params.resort_interval) == 0:
-                    self.system.resort()
+                    self._resort()
                     timer.add("resort", t0)
                 self.stepper.step(dt, self.t)
                 self.t += dt

@@ -89,10 +89,13 @@ class ParticleSystem:
         self.solids = solids
         self.n = self.x.shape[0]
         self.sort_count = 0  # reorderings of the particle arrays (resort), for the search
+        self._scratch: dict = {}  # one buffer per dtype for `resort`, reused
 
     # ----------------------------------------------------------------- ordering
-    def resort(self) -> None:
-        """Reorder fluid and solid particles by cell (each group kept contiguous)."""
+    def resort(self) -> np.ndarray:
+        """Reorder fluid and solid particles by cell (each group kept contiguous); returns
+        the permutation (new index k = old index perm[k]), for the neighbour search
+        (`numerics.neighbours.NeighbourSearch.permute`)."""
         h = self.params.h
         box = self.params.box
         nf = self.nf
@@ -100,10 +103,16 @@ class ParticleSystem:
         perm[:nf] = cell_sort_order(self.x[:nf], h, box)
         if self.n > nf:
             perm[nf:] = nf + cell_sort_order(self.x[nf:], h, box)
-        for k in PARTICLE_ARRAYS:
+        for k in PARTICLE_ARRAYS if self.n else ():
             a = getattr(self, k)
-            a[...] = a[perm]
+            rows = a.reshape(self.n, -1)  # a view: the arrays are C-contiguous
+            size = rows.size
+            tmp = self._scratch.get(a.dtype)
+            if tmp is None or tmp.size < size:
+                tmp = self._scratch[a.dtype] = np.empty(size, dtype=a.dtype)
+            _permute_rows(rows, perm, tmp[:size].reshape(rows.shape))
         self.sort_count += 1
+        return perm
 
     def arrays(self) -> dict:
         return {k: getattr(self, k) for k in PARTICLE_ARRAYS}
@@ -114,6 +123,20 @@ class ParticleSystem:
         _eos_kernel(
             lo, hi, pr.p0, pr.c * pr.c, pr.rho0, self.rho, self.p, volume, self.mass, self.vol
         )
+
+
+@njit(cache=True, parallel=True)
+def _permute_rows(a, perm, tmp):
+    """a[k] ← a[perm[k]] for every row k of the (n, m) array ``a``, through ``tmp``, in
+    parallel (the values of ``a[...] = a[perm]``)."""
+    n, m = a.shape
+    for k in prange(n):
+        src = perm[k]
+        for c in range(m):
+            tmp[k, c] = a[src, c]
+    for k in prange(n):
+        for c in range(m):
+            a[k, c] = tmp[k, c]
 
 
 @njit(cache=True, parallel=True)
