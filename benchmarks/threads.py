@@ -60,12 +60,17 @@ def main(argv=None) -> int:
         numba.set_num_threads(k)
         sim.advance(1e9, max_steps=2)
     times = {k: [] for k in counts}
+    phases = {k: {} for k in counts}  # phase -> per-step seconds (the stepper's timer)
+    timer = sim.stepper.timer
     for _ in range(a.rounds):
         for k in counts:
             numba.set_num_threads(k)
+            timer.t.clear()
             t0 = time.perf_counter()
             sim.advance(1e9, max_steps=1)
             times[k].append(time.perf_counter() - t0)
+            for name, v in timer.t.items():
+                phases[k].setdefault(name, []).append(v)
     t1, tk = (np.array(times[k]) for k in counts)
     ratios = t1 / tk
     print(
@@ -77,6 +82,16 @@ def main(argv=None) -> int:
         f"({a.threads} threads): speed-up {np.median(t1) / np.median(tk):.2f}x "
         f"(per round {ratios.min():.2f}-{ratios.max():.2f}); "
         f"{s.n / np.median(tk):.3g} particle-steps/s at {a.threads} threads"
+    )
+    med = {k: {name: float(np.median(v)) for name, v in phases[k].items()} for k in counts}
+    outside = {k: np.median(times[k]) - sum(med[k].values()) for k in counts}
+    print("  per phase (median ms, 1 thread / more threads, speed-up):")
+    for name in sorted(med[1], key=lambda q: -med[1][q]):
+        m1, mk = med[1][name], med[a.threads].get(name, 0.0)
+        print(f"    {name:20s} {1e3 * m1:6.2f} / {1e3 * mk:6.2f}  {m1 / mk if mk else 0:.2f}x")
+    print(
+        f"    {'outside the stepper':20s} {1e3 * outside[1]:6.2f} / {1e3 * outside[a.threads]:6.2f}"
+        "  (time step, re-sort, checks)"
     )
     if not a.passes:
         return 0

@@ -370,13 +370,17 @@ def test_resort_returns_the_permutation_it_applied_to_every_particle_array(settl
     for k in PARTICLE_ARRAYS:  # a shuffled state, so that the re-sort has work to do
         a = getattr(s, k)
         a[...] = a[shuffle]
-    before = {k: getattr(s, k).copy() for k in PARTICLE_ARRAYS}
-    perm = s.resort()
-    assert np.array_equal(np.sort(perm[: s.nf]), np.arange(s.nf))
-    assert np.array_equal(np.sort(perm[s.nf :]), np.arange(s.nf, s.n))
-    assert not np.array_equal(perm, np.arange(s.n))
-    for k in PARTICLE_ARRAYS:
-        assert np.array_equal(getattr(s, k), before[k][perm]), k
+    for scratch in (None, sim.stepper.v0):  # its own buffer, then the one the stepper lends
+        before = {k: getattr(s, k).copy() for k in PARTICLE_ARRAYS}
+        perm = s.resort(scratch=scratch)
+        assert np.array_equal(np.sort(perm[: s.nf]), np.arange(s.nf))
+        assert np.array_equal(np.sort(perm[s.nf :]), np.arange(s.nf, s.n))
+        assert not np.array_equal(perm, np.arange(s.n))
+        for k in PARTICLE_ARRAYS:
+            assert np.array_equal(getattr(s, k), before[k][perm]), k
+        for k in PARTICLE_ARRAYS:  # shuffle again for the second round
+            a = getattr(s, k)
+            a[...] = a[shuffle]
 
 
 def test_carrying_the_candidates_over_a_resort_changes_no_result(settle_toml, monkeypatch):

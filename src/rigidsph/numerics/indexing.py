@@ -14,7 +14,7 @@ that NumPy arithmetic on it, in the solver or in a user's script, cannot wrap ar
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
@@ -29,3 +29,17 @@ def pair_range(start, i):
 def as_index(j):
     """A particle index read from the pair list (< 2³¹) as an unsigned 32-bit integer."""
     return np.uint32(j)
+
+
+@njit(cache=True, parallel=True)
+def permute_rows(a, perm, tmp):
+    """a[k] ← a[perm[k]] for every row k of the (n, m) array ``a``, through the scratch
+    ``tmp`` of the same shape and dtype, in parallel (the values of ``a[...] = a[perm]``)."""
+    n, m = a.shape
+    for k in prange(n):
+        src = perm[k]
+        for c in range(m):
+            tmp[k, c] = a[src, c]
+    for k in prange(n):
+        for c in range(m):
+            a[k, c] = tmp[k, c]

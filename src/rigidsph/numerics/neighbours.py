@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from .dims import dim_tag, wrap_tag
-from .indexing import as_index
+from .indexing import as_index, permute_rows
 from .kernel import pair_fw, sigma
 
 
@@ -477,6 +477,13 @@ def _permute_rows_in_place(perm, buf, row):
 
 
 @njit(cache=True, parallel=True)
+def _invert(perm, inv):
+    """inv[perm[k]] = k: the inverse of the permutation ``perm``."""
+    for k in prange(perm.shape[0]):
+        inv[perm[k]] = k
+
+
+@njit(cache=True, parallel=True)
 def _relabel_rows(inv, buf, ncand):
     """Candidates renamed by the particles' new indices (old j → inv[j]), each row then
     sorted again by index."""
@@ -728,12 +735,12 @@ class NeighbourSearch:
             return
         if self._n != n or self._ncand.shape[0] != n:
             return
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
+        inv = self._cell  # the search's cell ids: scratch between searches
+        _invert(perm, inv)
         _permute_rows_in_place(perm, self._buf, np.empty(self._buf.shape[1], np.int32))
         self._ncand[...] = self._ncand[perm]
         _relabel_rows(inv, self._buf, self._ncand)
-        self._xref[...] = self._xref[perm]
+        permute_rows(self._xref, perm, self._xs)  # the sorted positions: scratch likewise
         self._version = version
         self.carried += 1
 

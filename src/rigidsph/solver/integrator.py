@@ -176,7 +176,8 @@ class Stepper:
         `ParticleSystem.resort`): the neighbour search renames its candidates instead of
         searching again (`NeighbourSearch.permute`). The stepper's own per-particle arrays
         need nothing: each step writes them before it reads them, except ``dv[1]``, of
-        which only the largest norm is read (`Simulation.dt`)."""
+        which only the largest norm is read (`Simulation.dt`). (So ``v0`` is free between
+        steps: `Simulation` lends it to the re-sort as scratch.)"""
         self.search.permute(perm, self.sys.sort_count)
 
     # ------------------------------------------------------------------ rates

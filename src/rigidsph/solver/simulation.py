@@ -332,7 +332,7 @@ class Simulation:
     def _resort(self) -> None:
         """Re-sort the particles by cell (every ``numerics.resort_interval`` steps) and let
         the stepper's neighbour search carry its candidates over to the new order."""
-        self.stepper.reordered(self.system.resort())
+        self.stepper.reordered(self.system.resort(scratch=self.stepper.v0))
 
     def advance(self, t_target: float, check: bool = True, max_steps: int | None = None) -> None:
         """Step (without writing outputs) until t reaches ``t_target`` exactly or max_steps."""

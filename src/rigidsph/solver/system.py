@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..io.expressions import compile_expression
+from ..numerics.indexing import permute_rows
 from ..numerics.neighbours import cell_sort_order
 from ..physics import bodies as bd
 from ..physics.geometry import build_particles
@@ -89,13 +90,15 @@ class ParticleSystem:
         self.solids = solids
         self.n = self.x.shape[0]
         self.sort_count = 0  # reorderings of the particle arrays (resort), for the search
-        self._scratch: dict = {}  # one buffer per dtype for `resort`, reused
 
     # ----------------------------------------------------------------- ordering
-    def resort(self) -> np.ndarray:
+    def resort(self, scratch: np.ndarray | None = None) -> np.ndarray:
         """Reorder fluid and solid particles by cell (each group kept contiguous); returns
         the permutation (new index k = old index perm[k]), for the neighbour search
-        (`numerics.neighbours.NeighbourSearch.permute`)."""
+        (`numerics.neighbours.NeighbourSearch.permute`). ``scratch``: a C-contiguous array
+        of at least the bytes of the largest particle array, free to overwrite (the
+        stepper lends one that each step rewrites, so that re-sorting adds no memory);
+        without it one is allocated."""
         h = self.params.h
         box = self.params.box
         nf = self.nf
@@ -103,14 +106,15 @@ class ParticleSystem:
         perm[:nf] = cell_sort_order(self.x[:nf], h, box)
         if self.n > nf:
             perm[nf:] = nf + cell_sort_order(self.x[nf:], h, box)
+        need = max(getattr(self, k).nbytes for k in PARTICLE_ARRAYS)
+        if scratch is None or scratch.nbytes < need or not scratch.flags.c_contiguous:
+            scratch = np.empty(need, dtype=np.uint8)
+        raw = scratch.reshape(-1).view(np.uint8)
         for k in PARTICLE_ARRAYS if self.n else ():
             a = getattr(self, k)
             rows = a.reshape(self.n, -1)  # a view: the arrays are C-contiguous
-            size = rows.size
-            tmp = self._scratch.get(a.dtype)
-            if tmp is None or tmp.size < size:
-                tmp = self._scratch[a.dtype] = np.empty(size, dtype=a.dtype)
-            _permute_rows(rows, perm, tmp[:size].reshape(rows.shape))
+            tmp = raw[: a.nbytes].view(a.dtype).reshape(rows.shape)
+            permute_rows(rows, perm, tmp)
         self.sort_count += 1
         return perm
 
@@ -123,20 +127,6 @@ class ParticleSystem:
         _eos_kernel(
             lo, hi, pr.p0, pr.c * pr.c, pr.rho0, self.rho, self.p, volume, self.mass, self.vol
         )
-
-
-@njit(cache=True, parallel=True)
-def _permute_rows(a, perm, tmp):
-    """a[k] ← a[perm[k]] for every row k of the (n, m) array ``a``, through ``tmp``, in
-    parallel (the values of ``a[...] = a[perm]``)."""
-    n, m = a.shape
-    for k in prange(n):
-        src = perm[k]
-        for c in range(m):
-            tmp[k, c] = a[src, c]
-    for k in prange(n):
-        for c in range(m):
-            a[k, c] = tmp[k, c]
 
 
 @njit(cache=True, parallel=True)
