@@ -606,20 +606,26 @@ def test_solver_skin_is_the_case_fraction_of_h_or_none_on_a_short_periodic_axis(
 
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("periodic", [False, True])
-def test_permute_carries_the_candidates_over_to_a_new_order(dim, periodic):
+@pytest.mark.parametrize("wide", [False, True])
+def test_permute_carries_the_candidates_over_to_a_new_order(dim, periodic, wide):
     """After the caller reorders its particles (`NeighbourSearch.permute`), the next builds
     search no cells, and their pairs are those of a search made afresh in the new order:
     the same rows in ascending j, the same pair data bit for bit — also as the particles go
-    on moving, and after a second reordering on top of the first."""
+    on moving, and after a second reordering on top of the first. The candidate rows move
+    through the memory of the pair data, or (``wide``: a buffer larger than that) through
+    a buffer of their own."""
     rng = np.random.default_rng([53, dim, periodic])
     h, skin = 0.2, 0.05
     n = 300 if dim == 2 else 500
     x = rng.random((n, dim))
     box = np.ones(dim) if periodic else None
     carried = NeighbourSearch(dim, h, box, skin=skin)
-    carried.width = 256
+    if wide:
+        carried.width = 256
     carried.build(x, None, 0)
-    assert carried.searches == 1
+    first = carried.searches  # 1, or 2 where the first buffer was too narrow
+    through_pairs = carried._dx.nbytes >= carried._buf.nbytes
+    assert through_pairs == (not wide) or dim == 3  # in 2-D both paths are under test
     for version in (1, 2):
         perm = rng.permutation(n)
         x = x[perm]
@@ -629,17 +635,15 @@ def test_permute_carries_the_candidates_over_to_a_new_order(dim, periodic):
             if periodic:
                 x = x - np.floor(x)
             nl = carried.build(x, None, version)
-            fresh = NeighbourSearch(dim, h, box, skin=skin)
-            fresh.width = 256
-            ref = fresh.build(x, None, version)
+            ref = NeighbourSearch(dim, h, box, skin=skin).build(x, None, version)
             assert np.array_equal(nl.start, ref.start) and np.array_equal(nl.nbr, ref.nbr)
             for got, want in zip((nl.dx, nl.fw, nl.ir2), (ref.dx, ref.fw, ref.ir2), strict=True):
                 assert np.array_equal(got, want)
             check_against_brute_force(nl, x, h, box, kdtree=False)
-    assert carried.searches == 1 and carried.carried == 2
+    assert carried.searches == first and carried.carried == 2
     # a version changed without permute still means a search
     carried.build(x, None, 3)
-    assert carried.searches == 2
+    assert carried.searches == first + 1
 
 
 def test_permute_keeps_nothing_without_a_skin_or_before_the_first_search():
@@ -655,22 +659,6 @@ def test_permute_keeps_nothing_without_a_skin_or_before_the_first_search():
     plain.permute(perm, 2)  # no candidates kept without a skin: every build searches
     plain.build(x[perm], None, 2)
     assert plain.carried == 0 and plain.searches == 2
-
-
-def test_permute_rows_in_place_follows_every_cycle():
-    """The in-place row permutation of the candidate buffer equals buf[perm], for a
-    permutation with fixed points, 2-cycles and one long cycle."""
-    from rigidsph.numerics.neighbours import _permute_rows_in_place
-
-    rng = np.random.default_rng(11)
-    n, w = 40, 7
-    buf = rng.integers(0, 1000, (n, w)).astype(np.int32)
-    perm = np.arange(n)
-    perm[[3, 4]] = [4, 3]
-    perm[10:30] = rng.permutation(np.arange(10, 30))
-    want = buf[perm]
-    _permute_rows_in_place(perm, buf, np.empty(w, np.int32))
-    assert np.array_equal(buf, want)
 
 
 @pytest.mark.parametrize("periodic", [False, True])

@@ -453,29 +453,6 @@ def _sort_rows(buf, ncand):
         _sort_row(buf, i, ncand[i])
 
 
-@njit(cache=True)
-def _permute_rows_in_place(perm, buf, row):
-    """Row k of ``buf`` ← its row perm[k], for every k, in place along the cycles of the
-    permutation (one row of scratch ``row``; the candidate buffer is not copied, so that
-    the peak memory stays that of a step)."""
-    n = buf.shape[0]
-    done = np.zeros(n, np.bool_)
-    for s in range(n):
-        if done[s]:
-            continue
-        done[s] = True
-        if perm[s] == s:
-            continue
-        row[:] = buf[s, :]
-        k = s
-        while perm[k] != s:
-            src = perm[k]
-            buf[k, :] = buf[src, :]
-            done[src] = True
-            k = src
-        buf[k, :] = row
-
-
 @njit(cache=True, parallel=True)
 def _invert(perm, inv):
     """inv[perm[k]] = k: the inverse of the permutation ``perm``."""
@@ -724,7 +701,8 @@ class NeighbourSearch:
     def permute(self, perm: np.ndarray, version) -> None:
         """The caller has reordered its particle arrays (new index k = old index perm[k])
         and now counts ``version``. With a skin, the candidates found so far are carried
-        over, renamed and their rows sorted again by index, so the next build needs no
+        over, renamed and their rows sorted again by index (the pair data of the last build
+        serve as scratch: like any build, this overwrites them), so the next build needs no
         cell search: a candidate set is a set of particles, whatever their numbering, and
         the pairs a build keeps from it are the same, in ascending j, as after a search —
         the results are unchanged bit for bit (tests/test_neighbours.py). Without a skin,
@@ -737,7 +715,14 @@ class NeighbourSearch:
             return
         inv = self._cell  # the search's cell ids: scratch between searches
         _invert(perm, inv)
-        _permute_rows_in_place(perm, self._buf, np.empty(self._buf.shape[1], np.int32))
+        # the rows move through the memory of the pair data, which the next build rewrites
+        buf = self._buf
+        raw = self._dx.reshape(-1).view(np.uint8)
+        if raw.size >= buf.nbytes:
+            tmp = raw[: buf.nbytes].view(buf.dtype).reshape(buf.shape)
+        else:
+            tmp = np.empty_like(buf)
+        permute_rows(buf, perm, tmp)
         self._ncand[...] = self._ncand[perm]
         _relabel_rows(inv, self._buf, self._ncand)
         permute_rows(self._xref, perm, self._xs)  # the sorted positions: scratch likewise
