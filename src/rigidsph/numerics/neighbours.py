@@ -530,7 +530,8 @@ def _centred_displacement2(wrapt, x, x_ref, box, centre):
     """max_i |x_i − x_ref,i − u|², u = ``centre`` (from `_max_displacement2`): how far the
     particles moved relative to one common translation, which changes no distance. A body
     settling through fluid beside walls at rest moves its neighbourhood while the rest
-    stays: this is then about half of the plain measure."""
+    stays: this is then the smaller measure (a third fewer searches in case A,
+    docs/performance.md)."""
     n, d = x.shape
     wrap = len(wrapt) > 0
     nblk = (n + 4095) // 4096
@@ -555,11 +556,12 @@ class NeighbourSearch:
     With ``skin`` > 0 (a Verlet skin, a length) the cell search runs only now and then: it
     records every particle's candidates closer than h + skin, and each build keeps those of
     them now closer than h. The candidates are searched again when some particle has moved
-    more than skin/2 since, relative to a common translation (`_centred_displacement2`; two
-    particles then cannot have closed by more than the skin, so no pair is missed), when the particle count changes, or when ``version`` changes (the
-    caller's count of reorderings of its particle arrays) without a call to `permute`,
-    which carries the candidates over to the new order instead. Each row's candidates are sorted
-    by particle index, so the pairs are those of a fresh search in ascending j whenever the
+    more than skin/2 since, relative to a common translation (`_centred_displacement2`;
+    two particles then cannot have closed by more than the skin, so no pair is missed),
+    when the particle count changes, or when ``version`` changes (the caller's count of
+    reorderings of its particle arrays) without a call to `permute`, which carries the
+    candidates over to the new order instead. Each row's candidates are sorted by particle
+    index, so the pairs are those of a fresh search in ascending j whenever the
     candidates were found: a run resumed from a checkpoint (which searches afresh) repeats
     the uninterrupted run bit for bit. Against a search at every build (whose rows are in
     cell order) the sums are re-associated: results differ by round-off.
