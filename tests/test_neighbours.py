@@ -714,3 +714,41 @@ def test_displacement_measures_plain_and_centred():
     drift = np.array([[5.0, 0.0], [5.0, 1.0], [6.0, 0.0], [6.0, 1.0]])  # centre (5.5, 0.5)
     assert both(drift, ref) == (37.0, 0.5)
     assert both(ref[:0], ref[:0]) == (0.0, 0.0)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    dim=st.sampled_from([2, 3]),
+    periodic=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+    drift=st.floats(0.0, 4.0),
+    spread=st.floats(0.0, 0.6),
+)
+def test_property_skin_builds_match_brute_force_under_drift_and_spread(
+    dim, periodic, seed, drift, spread
+):
+    """Whatever the common drift (up to 4 skins per build) and the relative motion (up to
+    0.6 skin per build, so the candidates sometimes last and sometimes not), every build
+    with the skin has exactly the pairs of brute force: the common translation that the
+    Verlet test discounts never hides a pair."""
+    rng = np.random.default_rng(seed)
+    h, skin, n = 0.2, 0.05, 150
+    x = rng.random((n, dim))
+    box = np.ones(dim) if periodic else None
+    search = NeighbourSearch(dim, h, box, skin=skin)
+    direction = rng.normal(size=dim)
+    direction /= np.linalg.norm(direction)
+    search.build(x, None, 0)
+    first = search.searches  # 1, or 2 where the first buffer was too narrow
+    for _ in range(5):
+        x = x + drift * skin * direction + rng.uniform(-1, 1, x.shape) * spread * skin / dim
+        if periodic:
+            x = x - np.floor(x)
+        nl = search.build(x, None, 0)
+        check_against_brute_force(nl, x, h, box, kdtree=False)
+    if spread <= 0.1 and (not periodic or drift <= 1.5):
+        # each particle then strays at most 5 × 0.1 skin/dim per axis from the common
+        # motion, under 0.5 skin in all: the first candidates served every build. (A common
+        # drift of half a periodic box, 5 × 1.5 skins = 0.375 here at most, would split the
+        # minimum images of the displacements and force a search: safe, but not this test.)
+        assert search.searches == first
