@@ -752,3 +752,18 @@ def test_property_skin_builds_match_brute_force_under_drift_and_spread(
         # drift of half a periodic box, 5 × 1.5 skins = 0.375 here at most, would split the
         # minimum images of the displacements and force a search: safe, but not this test.)
         assert search.searches == first
+
+
+def test_pair_exactly_h_apart_across_a_periodic_boundary_is_found_from_both_ends_or_neither():
+    """The example the property test drew (session 8): particles at 7 and 1 times h/2 in a
+    periodic box of 4h are h apart through the boundary, to the last bit. The sweep used to
+    compute x_i − (x_j + L), which is not antisymmetric: it kept the pair from one end only.
+    With (x_i − x_j) − L both ends decide alike, and every stored pair lies within h."""
+    h = 0.13185884220569
+    half = 0.5 * h
+    x = np.array([[7 * half, 7 * half], [1 * half, 7 * half], [3 * half, 3 * half]])
+    for skin in (0.0, 0.1 * h):
+        nl = NeighbourSearch(2, h, [4 * h, 4 * h], skin=skin).build(x)
+        rows = [set(nl.nbr[nl.start[i] : nl.start[i + 1]].tolist()) for i in range(3)]
+        assert all((j in rows[i]) == (i in rows[j]) for i in range(3) for j in range(3))
+        check_against_brute_force(nl, x, h, [4 * h, 4 * h], kdtree=False)
