@@ -108,6 +108,12 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if a.checkpoint is not None and not a.checkpoint.is_file():
+        ap.error(
+            f"--checkpoint {a.checkpoint}: no such file; write one with `rigidsph run "
+            "cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 --set "
+            "time.end=0.1 --threads 2 --out runs/explore/A_10000_t0.1` (its checkpoint.h5)"
+        )
     if a.child:
         print(json.dumps(_child(a.dx[0], a.steps, a.set, a.checkpoint)))
         return 0

@@ -10,29 +10,37 @@ from rigidsph.solver.scans import (
     SCAN_BLOCK,
     count_flagged,
     in_box,
-    max_norm,
     max_norms,
-    reciprocal,
     scan_fluid,
 )
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
-@pytest.mark.parametrize("n", [0, 1, 5, SCAN_BLOCK, 3 * SCAN_BLOCK + 17])
-def test_max_norm_is_numpys(dim, n):
-    rng = np.random.default_rng([3, dim, n])
-    v = rng.normal(size=(n + 5, dim))  # rows beyond n must be ignored
+@pytest.mark.parametrize(
+    "n, m",
+    [
+        (0, 0),
+        (1, 5),
+        (5, 0),
+        (0, 5),
+        (SCAN_BLOCK, 3),
+        (SCAN_BLOCK + 3, 7),
+        (9, 3 * SCAN_BLOCK + 17),
+    ],
+)
+def test_max_norms_are_numpys(dim, n, m):
+    """The two largest norms of `max_norms` are NumPy's, bit for bit, over their own ranges
+    (rows beyond them ignored), across block boundaries."""
+    rng = np.random.default_rng([3, dim, n, m])
+    v = rng.normal(size=(max(n, m) + 5, dim))
+    a = rng.normal(size=(max(n, m) + 5, dim))
     v[n:] = 1e3
-    ref = float(np.sqrt((v[:n] ** 2).sum(axis=1).max())) if n else 0.0
-    assert max_norm(v, n) == ref
+    a[m:] = 1e3
 
+    def ref(u, k):
+        return float(np.sqrt((u[:k] ** 2).sum(axis=1).max())) if k else 0.0
 
-@pytest.mark.parametrize("n, m", [(0, 0), (5, 0), (0, 5), (SCAN_BLOCK + 3, 7), (9, 2 * SCAN_BLOCK)])
-def test_max_norms_are_two_max_norms(n, m):
-    rng = np.random.default_rng([4, n, m])
-    v = rng.normal(size=(max(n, m) + 5, 2))
-    a = rng.normal(size=(max(n, m) + 5, 2))
-    assert max_norms(v, n, a, m) == (max_norm(v, n), max_norm(a, m))
+    assert max_norms(v, n, a, m) == (ref(v, n), ref(a, m))
 
 
 def fluid(n, dim, seed):
@@ -124,12 +132,8 @@ def test_in_box_is_numpys_nonzero(dim):
         assert got.dtype == np.int64 and np.array_equal(got, want)
 
 
-def test_count_flagged_and_reciprocal_are_numpys():
+def test_count_flagged_is_numpys():
     rng = np.random.default_rng(3)
     flag = rng.integers(0, 4, 2 * SCAN_BLOCK + 5).astype(np.int8)
     for mask in (1, 2, 3):
         assert count_flagged(flag, mask) == np.count_nonzero(flag & mask)
-    a = rng.uniform(900.0, 1100.0, 10_001)
-    out = np.empty_like(a)
-    reciprocal(a, out)
-    assert np.array_equal(out, np.divide(1.0, a))

@@ -404,8 +404,9 @@ def _store_candidates(dimt, wrapt, x, box, h, ncand, buf, start, nbr, dxp, fwp, 
     Without a branch on the distance test: every candidate is written at the row's next
     free slot, which advances only when the candidate lies within h (a rejected one is
     overwritten by the next), and the shifting sums keep their values for a rejected one
-    (a select, not a jump). A rejected candidate was a mispredicted branch about one time
-    in seven; now it costs its arithmetic. The loop ends when the row's
+    (a select, not a jump). About one candidate in seven is rejected, at no predictable
+    place, so a branch on the test was often mispredicted; now a rejected candidate costs
+    its arithmetic only. The loop ends when the row's
     ``start[i + 1] − start[i]`` pairs (`_count_candidates`) are stored, so no write leaves
     the row."""
     n = x.shape[0]

@@ -22,7 +22,7 @@ from ..numerics.tensors import symmetric_tables
 from ..physics import bodies as bd
 from ..physics.shapes import rotate, to_body
 from . import kernels as K
-from .scans import count_flagged, in_box
+from .scans import count_flagged, in_box, norm2
 from .system import ParticleSystem
 
 CLEARANCE = 0.25  # fraction of δ kept between fluid particles and body surfaces
@@ -59,7 +59,7 @@ def _axpy_state(lo, hi, v0, rho0, dvdt, drhodt, dt, v, rho, momentum_hi, eos, p)
 @njit(cache=True, parallel=True)
 def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box):
     """Corrector: V^(n+1) = V^n + Δt (a* + a**)/2 (= (V* + V**)/2), ρ likewise; r += Δt V.
-    Returns max_i<nf |V_i^(n+1)| (the value of `scans.max_norm`, for the shifting)."""
+    Returns max_i<nf |V_i^(n+1)| (the largest speed, for the shifting)."""
     d = v.shape[1]
     m = 0.0
     for i in prange(nrho):
@@ -71,10 +71,7 @@ def _average_and_move(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, box
                 if box[a] > 0.0:
                     xa -= box[a] * np.floor(xa / box[a])
                 x[i, a] = xa
-            s2 = v[i, 0] * v[i, 0]
-            for a in range(1, d):
-                s2 += v[i, a] * v[i, a]
-            m = max(m, s2)
+            m = max(m, norm2(v, i))
     return np.sqrt(m)
 
 

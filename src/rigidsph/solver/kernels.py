@@ -372,12 +372,10 @@ def pressure_pass_kernel(
     D_compact,i = B̂_i : Σ_j 2ω_j (e⊗∇W)[(P_i − P_j)/(ρ̄_ij r_ij) − e·⟨∇P⟩_i/ρ_i]; the term
     linear in ⟨∇P⟩_i is accumulated as a vector and contracted once ⟨∇P⟩_i is known.
     ``wf``, ``wl``: the pair weights of the module docstring (wl carries B̂_i). Also
-    ``inv_rho_out[i]`` = 1/ρ_i, which `rates_kernel` reads per pair (when it has rows).
+    ``inv_rho_out[i]`` = 1/ρ_i, which `rates_kernel` reads per pair.
     """
-    want_inv = inv_rho_out.shape[0] > 0
     for i in prange(lo, hi):
-        if want_inv:
-            inv_rho_out[i] = 1.0 / rho[i]
+        inv_rho_out[i] = 1.0 / rho[i]
         d = len(dimt)  # compile-time dimension (see numerics.dims)
         gp0 = 0.0
         gp1 = 0.0

@@ -1,10 +1,11 @@
 """Parallel reductions over the particles, run once or twice per step.
 
-The time step (METHOD §8: the largest speed and acceleration), the particle shifting (the
-largest speed) and the run's health checks each need one scan of the particle arrays. As
-NumPy expressions they were serial and made temporaries (≈ 12 % of a step at 120k
-particles, docs/performance.md); these kernels scan in parallel blocks and return what NumPy's ``max`` and
-``argmax`` would: the same values, and the first index where several particles tie.
+The time step (METHOD §8: the largest speed and acceleration) and the run's health checks
+each need one scan of the particle arrays. As NumPy expressions they were serial and made
+temporaries (≈ 12 % of a step at 120k particles, docs/performance.md); these kernels scan
+in parallel blocks and return what NumPy's ``max`` and ``argmax`` would: the same values,
+and the first index where several particles tie. (The shifting's largest speed comes out
+of the corrector pass, with `norm2`.)
 """
 
 from __future__ import annotations
@@ -15,28 +16,20 @@ from numba import njit, prange
 SCAN_BLOCK = 4096  # particles per parallel work item
 
 
-@njit(cache=True, parallel=True)
-def max_norm(v, n):
-    """max_i |v_i| over the first n rows of v (0 when n = 0)."""
-    d = v.shape[1]
-    nblk = (n + SCAN_BLOCK - 1) // SCAN_BLOCK
-    part = np.zeros(nblk)
-    for b in prange(nblk):
-        m = 0.0
-        for i in range(b * SCAN_BLOCK, min(n, (b + 1) * SCAN_BLOCK)):
-            s2 = v[i, 0] * v[i, 0]
-            for a in range(1, d):
-                s2 += v[i, a] * v[i, a]
-            m = max(m, s2)
-        part[b] = m
-    return np.sqrt(part.max()) if nblk > 0 else 0.0
+@njit(cache=True, inline="always")
+def norm2(v, i):
+    """|v_i|², summed over the components in order (the bits of NumPy's ``(v**2).sum(1)``
+    for d ≤ 3)."""
+    s2 = v[i, 0] * v[i, 0]
+    for q in range(1, v.shape[1]):
+        s2 += v[i, q] * v[i, q]
+    return s2
 
 
 @njit(cache=True, parallel=True)
 def max_norms(v, n, a, m):
-    """(max_i<n |v_i|, max_i<m |a_i|) in one parallel region: the values of two calls of
-    `max_norm` (the time step's two scans, `Simulation.dt`)."""
-    d = v.shape[1]
+    """(max_i<n |v_i|, max_i<m |a_i|) in one parallel region (0 for an empty range): the
+    time step's two scans, `Simulation.dt`."""
     nblk = (max(n, m) + SCAN_BLOCK - 1) // SCAN_BLOCK
     part = np.zeros((nblk, 2))
     for b in prange(nblk):
@@ -44,15 +37,9 @@ def max_norms(v, n, a, m):
         ma = 0.0
         for i in range(b * SCAN_BLOCK, min(max(n, m), (b + 1) * SCAN_BLOCK)):
             if i < n:
-                s2 = v[i, 0] * v[i, 0]
-                for q in range(1, d):
-                    s2 += v[i, q] * v[i, q]
-                mv = max(mv, s2)
+                mv = max(mv, norm2(v, i))
             if i < m:
-                s2 = a[i, 0] * a[i, 0]
-                for q in range(1, d):
-                    s2 += a[i, q] * a[i, q]
-                ma = max(ma, s2)
+                ma = max(ma, norm2(a, i))
         part[b, 0] = mv
         part[b, 1] = ma
     if nblk == 0:
@@ -204,10 +191,3 @@ def count_flagged(flag, mask):
                 k += 1
         part[b] = k
     return part.sum()
-
-
-@njit(cache=True, parallel=True)
-def reciprocal(a, out):
-    """out_i = 1/a_i (the bits of ``np.divide(1.0, a)``), in parallel."""
-    for i in prange(a.shape[0]):
-        out[i] = 1.0 / a[i]
