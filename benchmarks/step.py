@@ -93,6 +93,16 @@ def _child(dx: float, steps: int, sets: list[str], checkpoint: Path | None = Non
     }
 
 
+def require_checkpoint(ap: argparse.ArgumentParser, path: Path | None) -> None:
+    """Stop with a usage error when ``--checkpoint`` names no file (also benchmarks/threads.py)."""
+    if path is not None and not path.is_file():
+        ap.error(
+            f"--checkpoint {path}: no such file; write one with `rigidsph run "
+            "cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 --set "
+            "time.end=0.1 --threads 2 --out runs/explore/A_10000_t0.1` (its checkpoint.h5)"
+        )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dx", type=float, nargs="+", default=[2e-4, 1e-4, 5e-5])
@@ -108,12 +118,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    if a.checkpoint is not None and not a.checkpoint.is_file():
-        ap.error(
-            f"--checkpoint {a.checkpoint}: no such file; write one with `rigidsph run "
-            "cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 --set "
-            "time.end=0.1 --threads 2 --out runs/explore/A_10000_t0.1` (its checkpoint.h5)"
-        )
+    require_checkpoint(ap, a.checkpoint)
     if a.child:
         print(json.dumps(_child(a.dx[0], a.steps, a.set, a.checkpoint)))
         return 0

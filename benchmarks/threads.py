@@ -26,6 +26,8 @@ import os
 import time
 from pathlib import Path
 
+from step import require_checkpoint  # benchmarks/step.py, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -37,12 +39,7 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", type=Path)
     ap.add_argument("--passes", action="store_true")
     a = ap.parse_args(argv)
-    if a.checkpoint is not None and not a.checkpoint.is_file():
-        ap.error(
-            f"--checkpoint {a.checkpoint}: no such file; write one with `rigidsph run "
-            "cases/single_disk.toml --set resolution.dx=1e-4 --set time.cfl=0.5 --set "
-            "time.end=0.1 --threads 2 --out runs/explore/A_10000_t0.1` (its checkpoint.h5)"
-        )
+    require_checkpoint(ap, a.checkpoint)
     os.environ["NUMBA_NUM_THREADS"] = str(a.threads)
     import numba
     import numpy as np
