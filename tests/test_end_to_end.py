@@ -162,6 +162,10 @@ def test_cli_run_writes_all_outputs(reference):
     )
     assert info["steps"] > 0 and info["time"] == pytest.approx(0.004, rel=1e-12)
     assert info["threads"] == 1
+    # the threads' wait policy (solver.threadpool); on one thread the guard changes nothing
+    assert set(info["thread_wait"]) == {"policy", "wait", "reason"}
+    assert info["thread_wait"]["wait"] in ("spin", "sleep", "user")
+    assert info["thread_changes"] == []
     assert info["case"]["bodies"][0]["name"] == "disk"
     n = info["particles"]
     # one surface layer on the box (perimeter 0.024 m) and on the disk, fluid at dx = 2.5e-4

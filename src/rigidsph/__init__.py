@@ -13,12 +13,11 @@ Python API::
 
 __version__ = "0.1.0"
 
-import os as _os
+# How Numba's threads wait between parallel regions: spin while the CPUs are free, else
+# sleep (solver.threadpool; RIGIDSPH_WAIT=auto|spin|sleep, a user's OMP_WAIT_POLICY wins)
+from .solver import threadpool as _threadpool  # noqa: E402
 
-# Numba's OpenMP threads spin while they wait; on a shared machine (or with more threads
-# than free cores) that made 2 threads up to 10x slower than 1 (measured). Passive waiting
-# costs microseconds per parallel region, negligible against a step. Users may override.
-_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+_threadpool.configure()
 
 from .io.case import Case  # noqa: E402
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from rigidsph.io.errors import CaseError, SimulationError
+from rigidsph.solver.threadpool import POLICIES as WAIT_POLICIES
 
 EXIT_OK = 0
 EXIT_RUNTIME = 1
@@ -98,7 +99,12 @@ def _parse_sets(items: Sequence[str] | None) -> dict[str, str]:
     return out
 
 
-def _check_threads(n: int | None) -> int | None:
+def _check_threads(n: int | None, wait: str | None = None) -> int | None:
+    """Validate ``--threads`` and set the threads' wait policy (``--wait``, solver.threadpool)
+    before Numba starts them."""
+    from rigidsph.solver import threadpool
+
+    threadpool.configure(wait, threads=n)
     if n is None:
         return None
     import numba
@@ -173,7 +179,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sets = _parse_sets(args.set)
     case = _load_case(args.case, sets)
     _print_warnings(case)
-    threads = _check_threads(args.threads)
+    threads = _check_threads(args.threads, args.wait)
     out_dir = Path(args.out) if args.out else Path("runs") / case.name
     simulation = importlib.import_module("rigidsph.solver.simulation")  # via sys.modules
 
@@ -193,7 +199,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     if not out_dir.is_dir():
         raise UsageError(f"no such run folder: {args.dir}")
     sets = _parse_sets(args.set)
-    threads = _check_threads(args.threads)
+    threads = _check_threads(args.threads, args.wait)
     simulation = importlib.import_module("rigidsph.solver.simulation")  # via sys.modules
 
     if not args.quiet:
@@ -386,11 +392,21 @@ def build_parser() -> argparse.ArgumentParser:
     def add_threads(sp, what="number of Numba threads"):
         sp.add_argument("--threads", type=int, metavar="N", help=what)
 
+    def add_wait(sp):
+        sp.add_argument(
+            "--wait",
+            choices=WAIT_POLICIES,
+            help="how idle threads wait between parallel loops: spin (fastest on free cores), "
+            "sleep (kind to other programs) or auto (default: spin while the cores are free; "
+            "env RIGIDSPH_WAIT)",
+        )
+
     sp = sub.add_parser("run", help="run a case", description="Run a case file or bundled case.")
     sp.add_argument("case", metavar="CASE", help="case file (TOML) or bundled case name")
     sp.add_argument("--out", metavar="DIR", help="output folder (default runs/<case name>)")
     add_set(sp)
     add_threads(sp)
+    add_wait(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress output")
     sp.set_defaults(func=cmd_run)
 
@@ -398,6 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dir", metavar="DIR", help="run folder")
     add_set(sp)
     add_threads(sp)
+    add_wait(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress output")
     sp.set_defaults(func=cmd_resume)
 

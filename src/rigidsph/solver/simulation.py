@@ -24,9 +24,11 @@ from ..io.errors import SimulationError
 from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
 from ..physics import bodies as bd
 from ..physics.shapes import Disk, to_body
+from . import threadpool
 from .integrator import PAIR_VISITS_PER_STEP, Stepper
 from .scans import in_box, max_norms, scan_fluid
 from .system import PARTICLE_ARRAYS, ParticleSystem, build_system
+from .threadpool import ContentionGuard
 from .timestep import stable_dt
 
 CHECKPOINT = "checkpoint.h5"
@@ -164,6 +166,7 @@ class Simulation:
         self.dt_min = math.inf
         self.dt_max = 0.0
         self._stop = False
+        self.guard: ContentionGuard | None = None  # set by `run`
         sol = self.system.solids
         self.body_ids = [int(k) for k in sol.body_indices()]
 
@@ -398,6 +401,9 @@ class Simulation:
         n = self.system.n
         eps_t = 1e-9 * max(self.out_interval, 1e-30)
         steps_here = 0
+        import numba
+
+        self.guard = guard = ContentionGuard(numba.get_num_threads, numba.set_num_threads)
         t_wall0 = time.perf_counter()
         last_bar = t_wall0
         self.status, self.error = "failed", None  # until the loop ends or is interrupted
@@ -440,6 +446,12 @@ class Simulation:
                         f"{self.particle_steps / max(self.wall_time, 1e-9):.3g} particle-steps/s",
                         refresh=True,
                     )
+                change = guard.poll(self.t)
+                if change is not None and not quiet:
+                    msg = (
+                        f"t = {self.t:.6g} s: {change['reason']}; now {change['threads']} thread(s)"
+                    )
+                    (bar.write if bar is not None else print)(msg)
                 if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
                     csv.flush()
                     save_checkpoint(ckpt, self.state_arrays(), self.meta(csv.rows_written))
@@ -508,6 +520,11 @@ class Simulation:
                 "python": platform.python_version(),
             },
             "threads": numba.get_num_threads(),
+            # how the threads waited between parallel regions (solver.threadpool), the mean
+            # number of them that waited for a CPU, and the thread changes of `auto`
+            "thread_wait": dict(threadpool.chosen),
+            "threads_waiting_for_cpu": self.guard.mean_waiting if self.guard else None,
+            "thread_changes": self.guard.events if self.guard else [],
             "session_wall_time_s": session_wall,
             # finished | interrupted (checkpointed; `rigidsph resume` continues) | failed
             "status": self.status,
