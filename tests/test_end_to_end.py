@@ -248,6 +248,45 @@ def test_cli_run_poiseuille_tiny(tmp_path, capsys):
     assert np.abs(m.point_data["velocity"][f, 1]).max() <= 1e-3 * ue.max()
 
 
+# ------------------------------------------------------------------ threads under contention
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
+def test_run_under_contention_goes_on_with_one_thread(reference, settle_toml, tmp_path, monkeypatch, capsys):  # fmt: skip
+    """The `auto` guard (solver.threadpool), told at every check that the run's threads
+    wait for a CPU: the two-thread run goes on with one thread, says so and lists the change
+    in run.json; its bodies.csv is byte-identical to the one-thread reference (no result
+    depends on the number of threads); and the process gets its threads back at the end."""
+    from rigidsph.solver import threadpool
+
+    class Contended:
+        available = True
+
+        def waiting(self):
+            return 1.0
+
+    class Guard(threadpool.ContentionGuard):
+        CHECK_S = 0.0
+
+        def __init__(self, get_threads, set_threads):
+            super().__init__(get_threads, set_threads, monitor=Contended(), idle=lambda: 0.0)
+            self.active = True  # as `auto` when it chose to spin
+
+    monkeypatch.setattr(simulation, "ContentionGuard", Guard)
+    before = numba.get_num_threads()
+    out = tmp_path / "contended"
+    run_case(Case.from_toml(settle_toml), out, threads=2, quiet=False)
+    text = capsys.readouterr().out
+    assert "1.00 threads waited for a CPU; now 1 thread(s)" in text
+    info = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    assert info["threads"] == 2  # the run's own count; when it ran on fewer: thread_changes
+    assert [c["threads"] for c in info["thread_changes"]] == [1]  # and never back: 0 idle
+    assert 0.0 < info["thread_changes"][0]["time"] <= 0.004 * (1 + 1e-9)
+    assert info["threads_waiting_for_cpu"] == 1.0
+    assert "1 thread change(s), in run.json" in text
+    assert filecmp.cmp(out / "bodies.csv", reference / "bodies.csv", shallow=False)
+    assert numba.get_num_threads() == 2
+    numba.set_num_threads(before)
+
+
 # ------------------------------------------------------------------ interruption and resume
 def test_interrupted_and_resumed_run_is_byte_identical(reference, settle_toml, tmp_path):
     case = Case.from_toml(settle_toml)

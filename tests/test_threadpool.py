@@ -223,6 +223,8 @@ def test_guard_stays_at_one_thread_while_the_cpus_are_busy(monkeypatch):
     assert g.poll(0.0)["threads"] == 1
     st["now"] = 2.0 + g.RETRY_S
     assert g.poll(1.0) is None and st["threads"] == 1  # 0.8 idle CPUs: not enough for 2
+    g.restore()  # at the end of the run: the threads it started with
+    assert st["threads"] == 2
 
 
 def test_guard_acts_only_for_auto_spin(monkeypatch):

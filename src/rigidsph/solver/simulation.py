@@ -465,6 +465,7 @@ class Simulation:
                 self.error = f"{type(exc).__name__}: {exc}"
             raise
         finally:
+            guard.restore()
             if bar is not None:
                 bar.n = self.t
                 bar.close()
@@ -487,6 +488,8 @@ class Simulation:
                 self.next_snap += self.snap_interval
 
     def summary(self) -> dict:
+        import numba
+
         st = self.stepper
         wt = max(self.wall_time, 1e-12)
         return {
@@ -505,10 +508,15 @@ class Simulation:
             "phase_seconds": dict(st.timer.t),
             "dt_min": self.dt_min if self.step_count else None,
             "dt_max": self.dt_max if self.step_count else None,
+            "threads": numba.get_num_threads(),
+            # how the threads waited between parallel regions (solver.threadpool), the mean
+            # number of them that waited for a CPU, and the thread changes of `auto`
+            "thread_wait": dict(threadpool.chosen),
+            "threads_waiting_for_cpu": self.guard.mean_waiting if self.guard else None,
+            "thread_changes": list(self.guard.events) if self.guard else [],
         }
 
     def _write_run_json(self, session_wall: float) -> None:
-        import numba
 
         info = {
             "version": __version__,
@@ -519,12 +527,6 @@ class Simulation:
                 "cpu_count": os.cpu_count(),
                 "python": platform.python_version(),
             },
-            "threads": numba.get_num_threads(),
-            # how the threads waited between parallel regions (solver.threadpool), the mean
-            # number of them that waited for a CPU, and the thread changes of `auto`
-            "thread_wait": dict(threadpool.chosen),
-            "threads_waiting_for_cpu": self.guard.mean_waiting if self.guard else None,
-            "thread_changes": self.guard.events if self.guard else [],
             "session_wall_time_s": session_wall,
             # finished | interrupted (checkpointed; `rigidsph resume` continues) | failed
             "status": self.status,
@@ -643,6 +645,13 @@ def _report(sim: Simulation, info: dict, quiet: bool) -> None:
         f"particles, wall {info['wall_time_s']:.1f} s, "
         f"{info['particle_steps_per_second']:.3g} particle-steps/s"
     )
+    wait = info.get("thread_wait") or {}
+    changes = info.get("thread_changes") or []
+    if wait:
+        print(
+            f"  threads: {info.get('threads')}, idle threads {wait['wait']} ({wait['reason']})"
+            + (f"; {len(changes)} thread change(s), in run.json" if changes else "")
+        )
     print(
         "  time per phase: "
         + ", ".join(

@@ -230,6 +230,12 @@ class ContentionGuard:
     def mean_waiting(self) -> float | None:
         return self._waited / self._elapsed if self._elapsed > 0 else None
 
+    def restore(self) -> None:
+        """The threads the run started with (at its end: a later run in the same process
+        starts as this one did)."""
+        if self.get_threads() != self.wanted:
+            self.set_threads(self.wanted)
+
     def poll(self, t_sim: float) -> dict | None:
         """Check (at most every ``CHECK_S`` s); returns the thread change made, if any."""
         now = self.clock()
