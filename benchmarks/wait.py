@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     require_checkpoint(ap, a.checkpoint)
     if a.shared and a.checkpoint is not None:
         ap.error("--shared runs case A from rest; leave out --checkpoint")
-    from rigidsph.solver.threadpool import check_policy
+    from rigidsph.solver.threadpool import USER_KEYS, check_policy
 
     for w in a.waits:
         try:
@@ -120,9 +120,7 @@ def main(argv=None) -> int:
         cmd = [sys.executable, __file__, "--child", "--dx", str(a.dx), "--steps", str(a.steps)]
         cmd += ["--threads", str(a.threads)] + (["--shared"] if a.shared else [])
         cmd += [] if a.checkpoint is None else ["--checkpoint", str(a.checkpoint)]
-        env = {
-            k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
-        }
+        env = {k: v for k, v in os.environ.items() if k not in USER_KEYS}
         env.update(RIGIDSPH_WAIT=wait, NUMBA_NUM_THREADS=str(a.threads))
         return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
 

@@ -517,7 +517,6 @@ class Simulation:
         }
 
     def _write_run_json(self, session_wall: float) -> None:
-
         info = {
             "version": __version__,
             "case": self.case,
