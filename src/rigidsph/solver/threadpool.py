@@ -1,17 +1,18 @@
-"""How Numba's worker threads wait between parallel regions (docs/performance.md, "Thread
-wait policy").
+"""How Numba's worker threads wait between parallel regions (docs/performance.md, "Session 9:
+idle threads spin while the cores are free"; docs/cases.md, "Threads").
 
 A step runs some thirty parallel regions. Between two of them the OpenMP workers of Numba's
 ``omp`` layer either *spin* (stay on their core and start the next region at once) or
-*sleep* (a futex; on the virtual machines of the benchmarks a sleeping thread took 1–2 ms
-to start again, at every region). Spinning pays only while the cores are free: when other
-processes compete for them, a spinning thread holds the core that the thread it waits for
-needs, and two runs sharing two cores went 2.7× slower than with sleeping threads.
+*sleep* (a futex; on the virtual machine of the benchmarks each big pair pass lost 1–2 ms
+with sleeping threads). Spinning pays only while the cores are free: when other processes
+compete for them, a spinning thread holds the core that the thread it waits for needs, and
+two runs sharing two cores gave 40 % less in all than with sleeping threads
+(``benchmarks/wait.py --shared``).
 
 Policies (``RIGIDSPH_WAIT`` in the environment, or ``rigidsph run --wait``):
 
-- ``spin``: spin for ``SPIN_COUNT`` iterations (GOMP_SPINCOUNT; about 0.25 s on the
-  benchmark machine), then sleep, so an idle program does not hold a core for long;
+- ``spin``: spin for ``SPIN_COUNT`` iterations (GOMP_SPINCOUNT; a fraction of a second),
+  then sleep, so an idle program does not hold a core for long;
 - ``sleep``: sleep at once (OMP_WAIT_POLICY=PASSIVE);
 - ``auto`` (default): ``spin`` when the CPUs this process may run on are idle when the
   policy is set (`idle_cpus`), else ``sleep``; and during a run, if the run's threads then
