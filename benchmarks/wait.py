@@ -73,6 +73,7 @@ def _child(a) -> dict:
                 pass
             info = json.loads((Path(out) / "run.json").read_text(encoding="utf-8"))
         keys = ("particles", "particle_steps_per_second", "thread_changes")
+        keys += ("threads_waiting_for_cpu",)
         return {"wait": info["thread_wait"], **{k: info[k] for k in keys}}
     sim = _simulation(a.dx, a.checkpoint)
     n = sim.system.n
@@ -144,8 +145,9 @@ def main(argv=None) -> int:
                 rates = [x["particle_steps_per_second"] for x in res]
                 got[w].append(sum(rates))
                 notes = "; ".join(
-                    f"{x['wait']['wait']} ({x['wait']['reason']}), thread changes "
-                    f"{len(x['thread_changes'] or [])}"
+                    f"{x['wait']['wait']} ({x['wait']['reason']}), "
+                    f"{x['threads_waiting_for_cpu'] or 0.0:.2f} threads waiting for a CPU, "
+                    f"thread changes {[c['reason'] for c in x['thread_changes']]}"
                     for x in res
                 )
                 print(

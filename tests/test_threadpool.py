@@ -187,6 +187,7 @@ class FakeMonitor:
 
 def _guard(monkeypatch, wait, waits, idle):
     monkeypatch.setattr(tp, "chosen", {"policy": "auto", "wait": wait, "reason": ""})
+    monkeypatch.setattr(tp, "allowed_cpus", lambda: [0, 1])
     state = {"threads": 2, "now": 0.0}
     g = tp.ContentionGuard(
         lambda: state["threads"],
@@ -211,7 +212,9 @@ def test_guard_goes_to_one_thread_under_contention_and_back(monkeypatch):
     st["now"] = 6.0
     assert g.poll(0.6) is None and st["threads"] == 1  # before RETRY_S
     st["now"] = 4.0 + g.RETRY_S
-    assert g.poll(3.4)["threads"] == 2 and st["threads"] == 2  # 2.0 CPUs idle again
+    back = g.poll(3.4)  # 2.0 CPUs idle again: the rule of the start (`decide`) says spin
+    assert back == {"time": 3.4, "threads": 2, "reason": "2.0 of 2 CPUs idle for 2 threads"}
+    assert st["threads"] == 2
     assert g.events[0]["threads"] == 1 and g.events[1]["threads"] == 2
     # the mean waiting threads, weighted by the time between samples
     assert g.mean_waiting == pytest.approx((0.01 * 2 + 0.6 * 2 + 0.3 * 2 + 0.0 * 28) / 34)

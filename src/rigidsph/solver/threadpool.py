@@ -256,9 +256,10 @@ class ContentionGuard:
             event = {"time": t_sim, "threads": 1, "reason": f"{w:.2f} threads waited for a CPU"}
         elif n < self.wanted and now >= self._retry:
             idle = self.idle()  # (a fresh sample: idle_cpus)
-            if idle is not None and idle >= self.wanted - 0.5:
+            wait, why = decide("auto", self.wanted, idle, len(allowed_cpus()))
+            if wait == "spin":  # the rule of the start: enough CPUs idle for the threads
                 self.set_threads(self.wanted)
-                event = {"time": t_sim, "threads": self.wanted, "reason": f"{idle:.1f} CPUs idle"}
+                event = {"time": t_sim, "threads": self.wanted, "reason": why}
             else:
                 self._retry = now + self.RETRY_S
         if event is not None:
