@@ -388,13 +388,23 @@ def test_checks_that_need_a_bad_key_are_skipped():
         Case.from_dict(d)
     assert "must be > domain.lower" in str(err.value) and not isinstance(err.value, CaseErrors)
     # an unsupported dimension: nothing else is checked (every vector depends on it)
-    d = with_(base(), "case.dimension", 3)
+    d = with_(base(), "case.dimension", 4)
     d["fluid"]["viscosity"] = -1.0
     with pytest.raises(CaseError) as err:
         Case.from_dict(d)
-    assert str(err.value) == (
-        "case.dimension = 3: 3-D cases are not yet supported (use dimension = 2)"
-    )
+    assert str(err.value) == "case.dimension = 4: must be 2 or 3"
+
+
+def test_a_2d_case_read_as_3d_names_every_short_vector():
+    # every vector of the 2-D base case is one number short in 3-D; each is named, with
+    # the axes it needs, and the 2-D-only bodies are refused in the same pass
+    d = with_(base(), "case.dimension", 3)
+    with pytest.raises(CaseErrors) as err:
+        Case.from_dict(d)
+    msg = str(err.value)
+    assert "domain.lower = [0.0, 0.0]: expected 3 numbers [x, y, z], got 2" in msg
+    assert "domain.upper = [0.02, 0.06]: expected 3 numbers [x, y, z], got 2" in msg
+    assert "bodies: is not available in 3-D cases" in msg
 
 
 def test_all_bad_overrides_reported_together():

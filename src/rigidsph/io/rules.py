@@ -25,11 +25,19 @@ def check_dimension(dim: Any) -> CaseError | None:
     """The error of an unsupported ``case.dimension`` (every vector depends on it)."""
     if dim is INVALID or dim in SUPPORTED_DIMENSIONS:
         return None
-    if dim == 3:
-        return CaseError(
-            "3-D cases are not yet supported (use dimension = 2)", "case.dimension", dim
-        )
-    return CaseError("must be 2 (3-D is not yet supported)", "case.dimension", dim)
+    valid = " or ".join(str(d) for d in SUPPORTED_DIMENSIONS)
+    return CaseError(f"must be {valid}", "case.dimension", dim)
+
+
+def _only_in_2d(r: dict, ctx: dict, problems: Problems, section: str, instead: str) -> bool:
+    """Report a 2-D-only section given in a 3-D case; True if it was (the section's other
+    checks are then skipped)."""
+    if ctx["dim"] == 2 or not r[section]:
+        return False
+    problems.report(
+        f"is not available in {ctx['dim']}-D cases ({instead}; {len(r[section])} given)", section
+    )
+    return True
 
 
 def _given(raw: Any, key: str) -> Any:
@@ -104,6 +112,8 @@ def domain_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
 
 
 def curves_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
+    if _only_in_2d(r, ctx, problems, "curves", "curves are 2-D walls; 3-D walls are box sides"):
+        return
     lo, hi = r["domain"]["lower"], r["domain"]["upper"]
     box = ok(lo, hi)
     if box:
@@ -144,6 +154,8 @@ def bodies_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
     from rigidsph.physics.placement import body_shape
     from rigidsph.physics.shapes import rotation_matrix
 
+    if _only_in_2d(r, ctx, problems, "bodies", "3-D rigid bodies are not supported yet"):
+        return
     seen: dict[str, int] = {}
     entries = raw if isinstance(raw, list) else []
     for i, b in enumerate(r["bodies"]):

@@ -21,7 +21,7 @@ import numpy as np
 from .. import __version__
 from ..io.checkpoint import save_rotating
 from ..io.errors import SimulationError
-from ..io.output import BodiesCSV, SnapshotWriter, write_run_json
+from ..io.output import BodiesCSV, SnapshotWriter, bodies_columns, write_run_json
 from ..io.schema import stored_value
 from ..physics import bodies as bd
 from ..physics.contact import make_contact
@@ -152,33 +152,28 @@ class Simulation:
 
     # ---------------------------------------------------------------- outputs
     def body_rows(self) -> np.ndarray:
-        """One row of bodies.csv per body (io.output.BodiesCSV's columns)."""
+        """One row of bodies.csv per body (io.output.bodies_columns): pose, velocities, the
+        fluid's force and torque and their pressure/viscous parts, in any dimension."""
         sol = self.system.solids
         ld = self.stepper.loads
+        ids = np.asarray(self.body_ids, dtype=np.int64)
+        if len(ids) == 0:
+            return np.empty((0, len(bodies_columns(self.system.params.dim)) - 2))
         fp, fv, tp, tv = ld.force_pressure, ld.force_viscous, ld.torque_pressure, ld.torque_viscous
-        rows = []
-        for k in self.body_ids:
-            f = fp[k] + fv[k]
-            rows.append(
-                [
-                    sol.center[k, 0],
-                    sol.center[k, 1],
-                    sol.angle[k],
-                    sol.velocity[k, 0],
-                    sol.velocity[k, 1],
-                    sol.omega[k],
-                    f[0],
-                    f[1],
-                    tp[k] + tv[k],
-                    fp[k, 0],
-                    fp[k, 1],
-                    fv[k, 0],
-                    fv[k, 1],
-                    tp[k],
-                    tv[k],
-                ]
-            )
-        return np.array(rows, dtype=np.float64).reshape(len(self.body_ids), 15)
+        parts = (
+            sol.center,
+            sol.angle,
+            sol.velocity,
+            sol.omega,
+            fp + fv,
+            tp + tv,
+            fp,
+            fv,
+            tp,
+            tv,
+        )
+        cols = [np.reshape(a[ids], (len(ids), -1)) for a in parts]
+        return np.hstack(cols).astype(np.float64)
 
     def snapshot_fields(self) -> dict:
         s = self.system

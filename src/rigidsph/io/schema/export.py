@@ -25,6 +25,7 @@ from typing import Any
 from rigidsph.io.schema import (
     SCHEMA_DIMENSION,
     SECTIONS,
+    SUPPORTED_DIMENSIONS,
     UNSET,
     Default,
     Key,
@@ -126,7 +127,10 @@ def valid_text(key: Key) -> str:
     elif kind == "numbers":
         text = "non-empty list of numbers"
     elif kind == "sides":
-        text = f"any of {_choices(sides(SCHEMA_DIMENSION), 'and')}, each once"
+        text = (
+            f"any of {_choices(sides(max(SUPPORTED_DIMENSIONS)), 'and')} "
+            "(the last two in 3-D), each once"
+        )
     elif kind == "side_vectors":
         text = "table side → d numbers"
     else:  # boolean, string
@@ -211,18 +215,26 @@ def _number(key: Key) -> dict:
     return out
 
 
-def _array(items: Any, n: int | None = None, least: int = 0) -> dict:
+def _array(items: Any, n: int | tuple[int, int] | None = None, least: int = 0) -> dict:
+    """An array schema: ``n`` items exactly, or (fewest, most), or at least ``least``."""
     out: dict[str, Any] = {"type": "array", "items": items}
-    if n is not None:
+    if isinstance(n, tuple):
+        out["minItems"], out["maxItems"] = n
+    elif n is not None:
         out["minItems"] = out["maxItems"] = n
     elif least:
         out["minItems"] = least
     return out
 
 
-def key_schema(key: Key) -> dict:
-    """JSON Schema of one key (for a 2-D case)."""
-    d = SCHEMA_DIMENSION
+ANY_DIMENSION = (min(SUPPORTED_DIMENSIONS), max(SUPPORTED_DIMENSIONS))
+
+
+def key_schema(key: Key, dim: int | tuple[int, int] = ANY_DIMENSION) -> dict:
+    """JSON Schema of one key in a ``dim``-dimensional case, or with ``dim`` a (fewest, most)
+    range, in any of them (a vector has as many numbers as some supported dimension). Curve
+    points are 2-D."""
+    d = dim if isinstance(dim, tuple) else (dim, dim)
     expr = {"type": ["string", "number"]}
     kind = key.kind
     if kind == "number":
@@ -248,7 +260,7 @@ def key_schema(key: Key) -> dict:
     elif kind == "booleans":
         out = _array({"type": "boolean"}, d)
     elif kind == "points":
-        out = _array(_array({"type": "number"}, d), least=key.min_items)
+        out = _array(_array({"type": "number"}, SCHEMA_DIMENSION), least=key.min_items)
     elif kind == "expression":
         out = dict(expr)
     elif kind == "expressions":
@@ -256,12 +268,12 @@ def key_schema(key: Key) -> dict:
     elif kind == "numbers":
         out = _array({"type": "number"}, least=1)
     elif kind == "sides":
-        out = _array({"type": "string", "enum": list(sides(d))}) | {"uniqueItems": True}
+        out = _array({"type": "string", "enum": list(sides(d[1]))}) | {"uniqueItems": True}
     else:  # side_vectors
         vec = _array({"type": "number"}, d)
         out = {
             "type": "object",
-            "properties": {s: vec for s in sides(d)},
+            "properties": {s: vec for s in sides(d[1])},
             "additionalProperties": False,
         }
     unit = f" [{key.unit}]" if key.unit else ""
@@ -319,10 +331,10 @@ def _conditions(section: Section) -> list[dict]:
     return blocks
 
 
-def section_schema(section: Section) -> dict:
+def section_schema(section: Section, dim: int | tuple[int, int] = ANY_DIMENSION) -> dict:
     table: dict[str, Any] = {
         "type": "object",
-        "properties": {k.name: key_schema(k) for k in section.keys},
+        "properties": {k.name: key_schema(k, dim) for k in section.keys},
         "additionalProperties": False,
     }
     required = [k.name for k in section.keys if k.required and not k.only and not k.required_unless]
@@ -336,8 +348,18 @@ def section_schema(section: Section) -> dict:
     return table
 
 
+def _dimension_is(dim: int) -> dict:
+    """The draft-07 condition "case.dimension is ``dim``" (absent means the default)."""
+    dk = SECTIONS["case"].key("dimension")
+    cond: dict[str, Any] = {"properties": {"dimension": {"const": dim}}}
+    if dk.default != dim:
+        cond["required"] = ["dimension"]
+    return {"properties": {"case": cond}} | ({"required": ["case"]} if "required" in cond else {})
+
+
 def json_schema() -> dict:
-    """The JSON Schema (draft-07) of a 2-D case file."""
+    """The JSON Schema (draft-07) of a case file: the sections' keys for any dimension, and per
+    supported dimension the exact vector lengths and sides (an if/then block each)."""
     required = [
         name
         for name, sec in SECTIONS.items()
@@ -346,13 +368,26 @@ def json_schema() -> dict:
     return {
         "$schema": JSON_SCHEMA_DRAFT,
         "title": "rigidsph case file",
-        "description": "A 2-D rigidsph case (docs/cases.md). Generated from rigidsph/io/schema/ "
+        "description": "A rigidsph case (docs/cases.md). Generated from rigidsph/io/schema/ "
         "by `rigidsph schema`; the program's own validation also checks what a schema cannot "
         "(bodies inside the box and apart, dx against the bodies, the sound speed, ...).",
         "type": "object",
         "properties": {name: section_schema(sec) for name, sec in SECTIONS.items()},
         "additionalProperties": False,
         "required": required,
+        "allOf": [
+            {
+                "if": _dimension_is(dim),
+                "then": {
+                    "properties": {
+                        name: section_schema(sec, dim)
+                        for name, sec in SECTIONS.items()
+                        if name != "case"
+                    }
+                },
+            }
+            for dim in SUPPORTED_DIMENSIONS
+        ],
     }
 
 

@@ -34,7 +34,7 @@ INVALID: Any = _Sentinel("INVALID")  # the resolved value of a key that failed v
 
 SIDE_NAMES = ("left", "right", "bottom", "top", "back", "front")  # axis = i // 2, upper = i % 2
 AXES = ("x", "y", "z")
-SUPPORTED_DIMENSIONS = (2,)
+SUPPORTED_DIMENSIONS = (2, 3)
 SCHEMA_DIMENSION = 2  # the dimension the docs tables and the JSON Schema are written for
 FIELD_VARIABLES = ("x", "y", "z", "t")
 TIME_VARIABLES = ("t",)

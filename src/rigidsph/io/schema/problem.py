@@ -78,7 +78,7 @@ CASE = Section(
             "space dimension",
             default=2,
             choices=SUPPORTED_DIMENSIONS,
-            valid='3 gives "not yet supported"',
+            valid="3-D cases have box walls and no `[[curves]]` or `[[bodies]]` yet",
             param="dim",
         ),
     ),
@@ -101,7 +101,7 @@ DOMAIN = Section(
         Key(
             "periodic",
             "booleans",
-            "periodic axes (x, y)",
+            "periodic axes (x, y, z)",
             default=Default(
                 "all `false`",
                 lambda ctx, out: [False] * ctx["dim"],
