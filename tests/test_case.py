@@ -474,3 +474,11 @@ def test_expression_variables_restricted_and_checked():
     with pytest.raises(CaseError, match="expected an expression string"):
         compile_expression(True, "k")
     assert np.isinf(compile_expression("9**9**9", "k")())  # no big-integer hang
+
+
+def test_z_is_not_a_variable_of_a_2d_case():
+    with pytest.raises(CaseError) as err:
+        Case.from_dict(with_(base(), "fluid.initial_pressure", "2*z"))
+    assert str(err.value) == (
+        "fluid.initial_pressure = '2*z': variable 'z' is not allowed here (allowed: x, y, t)"
+    )

@@ -200,6 +200,12 @@ def as_points(v: Any, key: str, d: int, min_points: int) -> list[list[float]]:
     return [as_vec(p, f"{key}[{i}]", d) for i, p in enumerate(v)]
 
 
+def in_dimension(variables: tuple[str, ...], dim: int) -> tuple[str, ...]:
+    """The variables an expression may use in a ``dim``-dimensional case: no coordinate beyond
+    the dimension (``z`` is not a variable of a 2-D case)."""
+    return tuple(v for v in variables if v not in AXES[dim:])
+
+
 def as_expr(v: Any, key: str, variables: tuple[str, ...]) -> str:
     return compile_expression(v, key, variables).source
 
@@ -292,9 +298,9 @@ def convert(key: Key, value: Any, path: str, ctx: dict, out: dict) -> Any:
             least = key.min_items_if[1]
         return as_points(value, path, dim, least)
     if kind == "expression":
-        return as_expr(value, path, key.variables)
+        return as_expr(value, path, in_dimension(key.variables, dim))
     if kind == "expressions":
-        return as_exprvec(value, path, dim, key.variables)
+        return as_exprvec(value, path, dim, in_dimension(key.variables, dim))
     if kind == "numbers":
         return as_float_list(value, path, unit)
     if kind == "sides":

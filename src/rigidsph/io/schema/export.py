@@ -92,7 +92,7 @@ def _range(key: Key) -> str:
 
 
 def _vars(key: Key) -> str:
-    v = key.variables
+    v = [f"{a} (3-D)" if a == "z" else a for a in key.variables]
     return f"of {v[0]}" if len(v) == 1 else "in " + ", ".join(v)
 
 
