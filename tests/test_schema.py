@@ -50,6 +50,8 @@ def test_static_defaults_pass_their_own_validation():
         for key in sec.keys:
             if key.required or isinstance(key.default, Default) or name == "reference":
                 continue
+            if name == "surfaces":  # 3-D only: tests/test_surfaces.py checks its defaults
+                continue
             table = r[name][0] if sec.array else r[name]
             if name == "bodies" and key.only:
                 continue

@@ -50,22 +50,17 @@ def test_cylinder_area_normals_distance(side):
     assert w.distance_to_walls(axis_pt)[0] == pytest.approx(-sgn * R)
 
 
-def test_cylinder_ghosts_cover_the_shell():
+def test_cylinder_ghosts_fill_the_band_behind_the_surface():
+    """Layer k at depth (k − ½)dx: the 3 layers fill the band 0..3 dx behind the surface with
+    exactly its volume."""
     R = 4e-4
-    for side, shell in (
-        ("inside", (R, R + 3 * DX)),  # behind a pipe: R + ½dx .. R + 3½dx
-        ("outside", (R - 3 * DX, R)),
-    ):
+    length = HI[0] - LO[0]
+    for side, (r0, r1) in (("inside", (R, R + 3 * DX)), ("outside", (R - 3 * DX, R))):
         w = cylinder_surface("x", [0, 5e-4, 5e-4], R, LO, HI, DX, side)
         p, vol, v = w.ghosts(DX, 3)
-        length = HI[0] - LO[0]
-        lo_r, hi_r = (
-            shell[0] + 0.5 * DX * (1 if side == "inside" else -1),
-            shell[1] + (0.5 * DX if side == "inside" else -0.5 * DX),
-        )
-        exact = math.pi * (hi_r**2 - lo_r**2) * length
-        assert vol.sum() == pytest.approx(exact, rel=1e-12)
-        assert np.all(w.distance_to_walls(p) < 0.0)
+        assert vol.sum() == pytest.approx(math.pi * (r1**2 - r0**2) * length, rel=1e-12)
+        d = w.distance_to_walls(p)
+        assert np.allclose(np.unique(np.round(-d / DX, 9)), [0.5, 1.5, 2.5])
         assert p.shape[0] == vol.size == v.shape[0]
         assert np.all(v == 0.0)
 
@@ -84,9 +79,8 @@ def test_cylinder_walled_ends_and_velocity():
     assert np.allclose(np.linalg.norm(w.normal, axis=1), 1.0)
     assert np.all(w.velocity == [0.0, 0.0, 1e-5])
     p, vol, v = w.ghosts(DX, 3)
-    assert p[:, 2].min() == pytest.approx(-2.5 * DX) and p[:, 2].max() == pytest.approx(
-        1e-3 + 2.5 * DX
-    )
+    assert p[:, 2].min() == pytest.approx(-2.5 * DX)
+    assert p[:, 2].max() == pytest.approx(1e-3 + 2.5 * DX)
     with pytest.raises(ValueError, match="along its axis z"):
         cylinder_surface("z", [5e-4, 5e-4, 0], 3e-4, LO, [1e-3] * 3, DX, velocity=[1e-5, 0, 0])
 
@@ -119,7 +113,7 @@ def test_sphere_area_normals_distance_ghosts(side):
     assert s.distance_to_walls(c[None])[0] == pytest.approx(-sgn * R)
     p, vol, _ = s.ghosts(dx, 3)
     assert np.all(s.distance_to_walls(p) < 0.0)
-    radii = [R - sgn * k * dx for k in (1, 2, 3)]
+    radii = [R - sgn * (k - 0.5) * dx for k in (1, 2, 3)]
     assert vol.sum() == pytest.approx(sum(4 * math.pi * r * r * dx for r in radii), rel=1e-12)
 
 

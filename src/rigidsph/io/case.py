@@ -278,15 +278,23 @@ def _resolve_section(name: str, table: Any, ctx: dict, problems: Problems) -> An
     return resolve_table(sec, table, name, ctx, problems)
 
 
-def resolve(data: dict, default_name: str = "case") -> tuple[dict, list[str]]:
+def resolve(
+    data: dict, default_name: str = "case", base_dir: str | os.PathLike | None = None
+) -> tuple[dict, list[str]]:
     """Validate a raw case dict; return ``(resolved, warnings)`` or raise :class:`CaseError`
-    (one problem) or :class:`~rigidsph.io.errors.CaseErrors` (all of them)."""
+    (one problem) or :class:`~rigidsph.io.errors.CaseErrors` (all of them). ``base_dir``: the
+    folder that relative file names in the case (a surface's mesh ``file``) start from (the
+    case file's folder; default: the working directory)."""
     if not isinstance(data, dict):
         raise CaseError(f"a case must be a table of sections, got {type_name(data)}")
     problems = Problems()
     warnings: list[str] = []
     tables = _structure(data, problems)
-    ctx: dict[str, Any] = {"name": default_name, "dim": SUPPORTED_DIMENSIONS[0]}
+    ctx: dict[str, Any] = {
+        "name": default_name,
+        "dim": SUPPORTED_DIMENSIONS[0],
+        "base_dir": Path(base_dir) if base_dir is not None else Path.cwd(),
+    }
     r: dict[str, Any] = {"case": _resolve_section("case", tables["case"], ctx, problems)}
     dim = r["case"]["dimension"]
     bad_dim = check_dimension(dim)
@@ -386,7 +394,8 @@ class Case:
         self.raw = copy.deepcopy(data)
         self._default_name = _default_name_from(name)
         try:
-            self.resolved, self.warnings = resolve(self.raw, self._default_name)
+            base = self.source.resolve().parent if self.source is not None else None
+            self.resolved, self.warnings = resolve(self.raw, self._default_name, base)
         except CaseError as exc:
             raise exc.with_source(str(self.source) if self.source else exc.source) from None
 

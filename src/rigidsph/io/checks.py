@@ -27,6 +27,7 @@ from rigidsph.physics.placement import (
     support,
     world_boundary,
 )
+from rigidsph.physics.surfaces import surface_area_volume
 
 # validation thresholds (documented in docs/cases.md)
 MIN_BODY_CELLS = 8.0  # a body must be at least 8 dx across (shape.min_width / dx)
@@ -69,6 +70,9 @@ def estimate_flow_speed(r: dict) -> tuple[float, str]:
         cands.append((float(np.linalg.norm(v)), f"velocity of wall {side!r}"))
     for i, c in enumerate(r["curves"]):
         cands.append((float(np.linalg.norm(c["velocity"])), f"velocity of curves.{i}"))
+    for i, c in enumerate(r.get("surfaces") or []):
+        if c.get("velocity") is not None:
+            cands.append((float(np.linalg.norm(c["velocity"])), f"velocity of surfaces.{i}"))
     g = float(np.linalg.norm(r["gravity"]["acceleration"]))
     rho_f = r["fluid"]["density"]
     nu = r["fluid"]["viscosity"] / rho_f
@@ -115,7 +119,8 @@ def estimate_flow_speed(r: dict) -> tuple[float, str]:
 
 
 def estimate_particles(r: dict, samples: int = 200_000) -> dict:
-    """Rough particle counts: fluid ≈ free area/dx^d, boundary ≈ solid perimeters/dx.
+    """Rough particle counts: fluid ≈ free area/dx^d, boundary ≈ solid perimeters/dx (in 3-D
+    wall and surface areas/dx²).
 
     The free area is the domain box minus the parts of bodies inside it, measured on a sample
     lattice of at most ``samples`` points (curves are not subtracted). With ``static_ghost``
@@ -141,6 +146,14 @@ def estimate_particles(r: dict, samples: int = 200_000) -> dict:
             inside |= contains_world(b, pts, s)
         solid_frac = float(np.mean(inside))
     fluid = box * (1.0 - solid_frac) / dx**dim
+    # surfaces: the fluid is the inside of a surface with fluid inside, else the box minus it
+    surf_area = 0.0
+    outside = 0.0
+    for sf in r.get("surfaces") or []:
+        area, vol = surface_area_volume(sf, lower, upper)
+        surf_area += area
+        outside += box - vol if sf["fluid_side"] == "inside" else vol
+    fluid *= max(0.0, 1.0 - outside / box)
     # boundary: walls, curves and the parts of body surfaces inside the box
     length = 0.0
     for side in r["domain"]["walls"]:
@@ -148,6 +161,7 @@ def estimate_particles(r: dict, samples: int = 200_000) -> dict:
         length += float(np.prod([ext[j] for j in range(dim) if j != axis]))
     for c in r["curves"]:
         length += curve_length(c)
+    length += surf_area  # 3-D: ≈ area/dx² surface particles
     for b, s in zip(r["bodies"], shapes, strict=True):
         pts = world_boundary(b, 1024, s)
         seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
@@ -171,8 +185,9 @@ NEEDS = {
     "size": ("domain", "resolution.dx"),
     "ghosts": ("resolution.h_factor", "numerics.boundary", "numerics.ghost_layers"),
     "bodies": ("domain", "resolution.dx", "curves", "bodies"),
-    "speeds": ("domain", "curves", "fluid", "gravity", "time.end", "bodies"),
-    "dt": ("domain", "curves", "fluid", "gravity", "time", "bodies", "resolution.dx"),
+    "surfaces": ("domain", "resolution.dx", "surfaces"),
+    "speeds": ("domain", "curves", "surfaces", "fluid", "gravity", "time.end", "bodies"),
+    "dt": ("domain", "curves", "surfaces", "fluid", "gravity", "time", "bodies", "resolution.dx"),
 }
 
 
@@ -184,6 +199,8 @@ def cross_check(r: dict, problems: Problems, warnings: list[str], memory: int) -
     )
     if sized and can["bodies"]:
         check_bodies(r, problems, warnings)
+    if sized and can["surfaces"]:
+        check_surfaces(r, problems, warnings)
     u = check_speeds(r, problems, warnings) if can["speeds"] else None
     if u is not None and can["dt"]:
         check_dt(r, u, problems)
@@ -407,6 +424,63 @@ def check_bodies(r: dict, problems: Problems, warnings: list[str]) -> None:
                     f"bodies.{i}.center",
                     b["center"],
                 )
+
+
+MIN_SURFACE_RADIUS_CELLS = 4.0  # a cylinder or sphere at least 8 dx across
+
+
+def check_surfaces(r: dict, problems: Problems, warnings: list[str]) -> None:
+    """Cylinders and spheres resolved (radius ≥ 4 dx); every side of a non-periodic axis
+    without a box wall sealed off from the fluid: each lattice position on that side lies on or
+    behind a surface (its signed distance to the nearest surface, positive in the fluid, ≤ 0)."""
+    from rigidsph.physics.surfaces import surface_wall
+
+    dx = r["resolution"]["dx"]
+    dom = r["domain"]
+    surfaces = r.get("surfaces") or []
+    for i, sf in enumerate(surfaces):
+        if sf["type"] in ("cylinder", "sphere") and sf["radius"] < MIN_SURFACE_RADIUS_CELLS * dx:
+            problems.report(
+                f"is too coarse for the {sf['type']} surfaces.{i} of radius {sf['radius']:g} m: "
+                f"only {sf['radius'] / dx:.3g} dx; need a radius of at least "
+                f"{MIN_SURFACE_RADIUS_CELLS:g} dx (dx <= {sf['radius'] / MIN_SURFACE_RADIUS_CELLS:g} m)",
+                "resolution.dx",
+                dx,
+            )
+            return
+    if r["case"]["dimension"] != 3 or not surfaces:
+        return
+    lo = np.asarray(dom["lower"], dtype=float)
+    hi = np.asarray(dom["upper"], dtype=float)
+    open_sides = [
+        s for k, s in enumerate(SIDE_NAMES) if not dom["periodic"][k // 2] and s not in dom["walls"]
+    ]
+    if not open_sides:
+        return
+    walls = [surface_wall(sf, lo, hi, dom["walls"], dx) for sf in surfaces]
+    for side in open_sides:
+        a, end = SIDE_NAMES.index(side) // 2, SIDE_NAMES.index(side) % 2
+        grids = [
+            np.array([hi[a] if end else lo[a]])
+            if k == a
+            else lo[k] + (np.arange(int(round((hi[k] - lo[k]) / dx))) + 0.5) * dx
+            for k in range(3)
+        ]
+        pts = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, 3)
+        sd = np.min([w.distance_to_walls(pts) for w in walls], axis=0)
+        wet = np.flatnonzero(sd > 1e-9 * dx)
+        if wet.size:
+            p = pts[wet[np.argmax(sd[wet])]]
+            where = "(" + ", ".join(f"{v:.6g}" for v in p) + ")"
+            problems.report(
+                f"side {side!r} of the non-periodic {AXES[a]} axis has no wall and the "
+                f"[[surfaces]] do not seal the fluid off from it: {wet.size} lattice positions on "
+                f"it are in the fluid, e.g. {where} m, {sd[wet].max() / dx:.3g} dx from the "
+                f"nearest surface; valid: add {side!r} to domain.walls, make the axis periodic, "
+                "or close the fluid in with a surface",
+                "domain.walls",
+                dom["walls"],
+            )
 
 
 def _check_pairs(r, shapes, props, tol, problems: Problems, warnings: list[str]) -> None:

@@ -80,15 +80,13 @@ def domain_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
             bad = True
         else:
             walls.append(s)
-    for i, s in enumerate(names):
-        if not periodic[i // 2] and s not in walls:
-            problems.report(
-                f"side {s!r} of the non-periodic {AXES[i // 2]} axis has no wall; open "
-                f"boundaries are not supported (add {s!r} to domain.walls or make the axis "
-                "periodic)",
-                "domain.walls",
-                listed,
-            )
+    unwalled = [s for i, s in enumerate(names) if not periodic[i // 2] and s not in walls]
+    if dim == 3:
+        # closed [[surfaces]] may seal the fluid off from them: surfaces_rule decides
+        ctx["unwalled"] = unwalled
+    else:
+        for s in unwalled:
+            problems.report(_unwalled_message(s, dim), "domain.walls", listed)
             bad = True
     d["walls"] = [s for s in names if s in walls]  # canonical order
     wv = d["wall_velocity"]
@@ -109,6 +107,18 @@ def domain_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
                 key,
                 vec,
             )
+
+
+def _unwalled_message(side: str, dim: int, extra: str = "") -> str:
+    axis = AXES[sides(dim).index(side) // 2]
+    fixes = [f"add {side!r} to domain.walls", "make the axis periodic"]
+    if dim == 3:
+        fixes.append("seal the fluid off from it with closed [[surfaces]]")
+    how = ", ".join(fixes[:-1]) + " or " + fixes[-1]
+    return (
+        f"side {side!r} of the non-periodic {axis} axis has no wall{extra}; open boundaries "
+        f"are not supported ({how})"
+    )
 
 
 def curves_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
@@ -148,6 +158,138 @@ def curves_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
             ce = c["center"]
             if box and ok(ce) and (np.any(np.asarray(ce) < lo) or np.any(np.asarray(ce) > hi)):
                 problems.report("arc centre must lie inside the domain box", f"{path}.center", ce)
+
+
+def _only_in_3d(r: dict, ctx: dict, problems: Problems, section: str, instead: str) -> bool:
+    """Report a 3-D-only section given in a 2-D case (the mirror of :func:`_only_in_2d`)."""
+    if ctx["dim"] == 3 or not r[section]:
+        return False
+    problems.report(
+        f"is not available in {ctx['dim']}-D cases ({instead}; {len(r[section])} given)", section
+    )
+    return True
+
+
+def _surface_extent(s: dict, problems: Problems, path: str, base: Any) -> Any:
+    """The (lower, upper) corners of surface ``s``'s bounding box (±inf along a cylinder's
+    axis), INVALID where a key it needs is invalid. A mesh's ``file`` is checked (exists,
+    readable, closed) and replaced by its absolute path."""
+    from pathlib import Path
+
+    from rigidsph.physics.surfaces import MeshError, load_mesh
+
+    kind = s["type"]
+    if kind in ("cylinder", "sphere"):
+        c, rad = s["center"], s["radius"]
+        if not ok(c, rad) or (kind == "cylinder" and not ok(s["axis"])):
+            return INVALID
+        c = np.asarray(c, dtype=float)
+        lo, hi = c - rad, c + rad
+        if kind == "cylinder":
+            a = AXES.index(s["axis"])
+            lo[a], hi[a] = -np.inf, np.inf
+        return lo, hi
+    if kind != "mesh" or not ok(s["file"], s["scale"], s["offset"]):
+        return INVALID
+    given = Path(s["file"]).expanduser()
+    f = given if given.is_absolute() else Path(base) / given
+    if not f.is_file():
+        problems.report(
+            f"no such file (looked for {f}); valid: a mesh file, its path relative to the case "
+            "file's folder or absolute",
+            f"{path}.file",
+            s["file"],
+        )
+        return INVALID
+    try:
+        mesh = load_mesh(f, s["scale"], s["offset"])
+    except MeshError as exc:
+        problems.report(f"{exc}; valid: one closed, consistently oriented triangle mesh",
+                        f"{path}.file", s["file"])  # fmt: skip
+        return INVALID
+    s["file"] = str(f.resolve())
+    return mesh.bounds[0], mesh.bounds[1]
+
+
+def surfaces_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
+    """[[surfaces]] only in 3-D; each inside the box, a cylinder's axis periodic or walled at
+    both ends and its velocity along it, a mesh file a closed mesh. Sides of a non-periodic axis
+    left without a wall (domain_rule) need surfaces that seal the fluid off from them (checked
+    in rigidsph.io.checks once dx is known); without any surface they are an error here."""
+    if _only_in_3d(
+        r, ctx, problems, "surfaces", "surfaces are 3-D walls; in 2-D use [[curves]]: polylines "
+        "and arcs (a full arc is a cylinder)",
+    ):  # fmt: skip
+        return
+    unwalled = ctx.get("unwalled", [])
+    if unwalled and not r["surfaces"]:
+        listed = r["domain"]["walls"]
+        for side in unwalled:
+            problems.report(_unwalled_message(side, ctx["dim"]), "domain.walls", listed)
+    d = r["domain"]
+    lo, hi = d["lower"], d["upper"]
+    box = ok(lo, hi) and all(u > v for u, v in zip(hi, lo, strict=True))
+    if box:
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        tol = 1e-9 * (hi - lo)
+    for i, s in enumerate(r["surfaces"]):
+        path = f"surfaces.{i}"
+        if not ok(s["type"]):
+            continue
+        if s["type"] == "cylinder" and ok(s["axis"]):
+            a = AXES.index(s["axis"])
+            if ok(d["periodic"], d["walls"]) and not d["periodic"][a]:
+                ends = sides(3)[2 * a : 2 * a + 2]
+                if not all(e in d["walls"] for e in ends):
+                    problems.report(
+                        f"the cylinder spans the box along {s['axis']}, which is neither periodic "
+                        f"nor closed by box walls on both sides ({ends[0]!r}, {ends[1]!r}); valid: "
+                        f"an axis with domain.periodic[{a}] = true or both sides in domain.walls",
+                        f"{path}.axis",
+                        s["axis"],
+                    )
+            vel = s["velocity"]
+            if ok(vel) and any(v != 0.0 for k, v in enumerate(vel) if k != a):
+                problems.report(
+                    f"a cylinder slides along its axis only: the components other than "
+                    f"{s['axis']} must be 0",
+                    f"{path}.velocity",
+                    vel,
+                )
+        ext = _surface_extent(s, problems, path, ctx.get("base_dir", "."))
+        if not box or ext is INVALID:
+            continue
+        elo, ehi = ext
+        cross = [m for m in range(3) if np.isfinite(elo[m])]
+        out = [k for k in cross if elo[k] < lo[k] - tol[k] or ehi[k] > hi[k] + tol[k]]
+        if not out:
+            continue
+        k = out[0]
+        reach = f"reaches {AXES[k]} = {elo[k] if elo[k] < lo[k] else ehi[k]:.6g} m, outside the box"
+        span = f"[{lo[k]:g}, {hi[k]:g}] m"
+        if s["type"] == "mesh":
+            problems.report(
+                f"the mesh {reach} {span} along {AXES[k]}; valid: an offset and scale that "
+                "keep it inside the box (touching it allowed)",
+                f"{path}.offset",
+                s["offset"],
+            )
+            continue
+        c = np.asarray(s["center"], dtype=float)
+        if any(c[m] < lo[m] or c[m] > hi[m] for m in cross):
+            problems.report(
+                f"the {s['type']}'s centre must lie inside the box; valid: "
+                + ", ".join(f"{AXES[m]} in [{lo[m]:g}, {hi[m]:g}]" for m in cross),
+                f"{path}.center",
+                s["center"],
+            )
+            continue
+        fits = min(min(c[m] - lo[m], hi[m] - c[m]) for m in cross)
+        problems.report(
+            f"the {s['type']} {reach} {span}; valid: radius <= {fits:.6g} m at this centre",
+            f"{path}.radius",
+            s["radius"],
+        )
 
 
 def bodies_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
@@ -285,6 +427,7 @@ BODIES = SECTIONS["bodies"]
 RULES = {
     "domain": domain_rule,
     "curves": curves_rule,
+    "surfaces": surfaces_rule,
     "bodies": bodies_rule,
     "output": output_rule,
     "reference": reference_rule,

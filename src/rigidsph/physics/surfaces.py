@@ -7,6 +7,11 @@ area inside the box, exactly), a prescribed velocity (zero, or a cylinder's axia
 velocity), the static-ghost layers behind it (M23, the baseline) and a signed distance, positive
 on the fluid side, that cuts the fluid lattice (physics.geometry.build_particles).
 
+Ghost layer k (k = 1..layers) lies at depth (k − ½)dx behind the surface and fills the band
+(k − 1)dx..k·dx, as the box walls' ghosts continue the lattice (½, 3/2, 5/2 dx behind a wall):
+layers at depths k·dx, the 2-D curves' rule, leave a band 1.5 dx wide between the fluid and the
+first layer, and the start-up pipe flow with those ghosts diverged within ten steps.
+
 * :func:`cylinder_surface` — a circular cylinder along x, y or z spanning the box along its axis:
   rings at the lattice's axial positions lower + (i + ½)dx, N_θ = max(round(2πR/dx), 8) equally
   spaced particles per ring, ds = (2πR/N_θ)·dx. Where the axis ends at box walls a ring sits on
@@ -43,6 +48,8 @@ __all__ = [
     "load_mesh",
     "mesh_surface",
     "sphere_surface",
+    "surface_area_volume",
+    "surface_wall",
 ]
 
 AXIS_NAMES = ("x", "y", "z")
@@ -149,23 +156,24 @@ def cylinder_surface(
         return sgn * (rr - r)
 
     def ghosts(gdx: float, layers: int):
-        """Rings of radius R ∓ k·gdx (k = 1..layers) on the solid side at the axial lattice
-        positions (continued ``layers`` spacings behind walled ends), each of volume
-        (ring spacing)·gdx² (the 2-D disk rule of physics.shapes.base._ring_layers, extruded)."""
+        """Rings of radius R ± (k − ½)·gdx (k = 1..layers) on the solid side at the axial
+        lattice positions (continued ``layers`` spacings behind walled ends), each of volume
+        (ring spacing)·gdx²: layer k fills the band (k − 1)gdx..k·gdx behind the surface
+        exactly (the 2-D disk rule of physics.shapes.base._ring_layers, extruded)."""
         ng = int(lattice_counts(lower[a : a + 1], upper[a : a + 1], gdx)[0])
         idx = np.arange(-layers, ng + layers) if walled_ends else np.arange(ng)
         s = lower[a] + (idx + 0.5) * gdx
         if sgn < 0:  # fluid inside: rings outside the pipe
             pts2, vol2 = [], []
             for k in range(1, layers + 1):
-                rk = r + k * gdx
+                rk = r + (k - 0.5) * gdx
                 nk = max(int(round(2.0 * math.pi * rk / gdx)), 8)
                 tk = 2.0 * math.pi * np.arange(nk) / nk
                 pts2.append(rk * np.stack([np.cos(tk), np.sin(tk)], axis=1))
                 vol2.append(np.full(nk, 2.0 * math.pi * rk * gdx / nk))
             q2, v2 = np.concatenate(pts2), np.concatenate(vol2)
         else:  # fluid outside: rings (and the core) inside the rod
-            q2, v2 = _ring_layers(lambda k: r - k * gdx, layers, gdx)
+            q2, v2 = _ring_layers(lambda k: r - (k - 0.5) * gdx, layers, gdx)
         p = np.zeros((s.size * q2.shape[0], 3))
         p[:, u] = c[u] + np.tile(q2[:, 0], s.size)
         p[:, w] = c[w] + np.tile(q2[:, 1], s.size)
@@ -219,12 +227,12 @@ def sphere_surface(center, radius: float, dx: float, fluid_side: str = "outside"
         return sgn * (np.linalg.norm(p - c, axis=1) - r)
 
     def ghosts(gdx: float, layers: int):
-        """Spheres of radius R ∓ k·gdx on the solid side, each a Fibonacci lattice of
+        """Spheres of radius R ± (k − ½)·gdx on the solid side, each a Fibonacci lattice of
         max(round(4πR_k²/gdx²), 1) points of volume (4πR_k²/N_k)·gdx; inside a sphere, a core of
         radius below gdx/2 is one particle at the centre with the core's volume."""
         pts, vol = [], []
         for k in range(1, layers + 1):
-            rk = r - sgn * k * gdx
+            rk = r - sgn * (k - 0.5) * gdx
             outer = rk + 0.5 * gdx
             if outer <= 0.0:
                 break
@@ -563,14 +571,16 @@ def mesh_surface(
         return sgn * dist(_as_points(p, 3))
 
     def ghosts(gdx: float, layers: int):
-        """The particles moved k·gdx (k = 1..layers) along their faces' normals into the solid,
-        volume = area × gdx; one whose distance to the mesh is not k·gdx to within gdx/2 (near
+        """The particles moved (k − ½)·gdx (k = 1..layers) along their faces' normals into the
+        solid, volume = area × gdx; one whose distance to the mesh is not that to within gdx/2 (near
         an edge where the solid is convex, where the offsets of two faces overlap, or past the
         medial axis of a thin part) is left out."""
         pts, vol = [], []
         for k in range(1, layers + 1):
-            q = x - sgn * k * gdx * nout
-            keep = np.abs(sd(q) + k * gdx) <= 0.5 * gdx
+            depth = (k - 0.5) * gdx
+            q = x - sgn * depth * nout
+            dq = sd(q)
+            keep = (dq < 0.0) & (np.abs(dq + depth) <= 0.5 * gdx)
             pts.append(q[keep])
             vol.append(area[keep] * gdx)
         p = np.concatenate(pts)
@@ -585,3 +595,44 @@ def mesh_surface(
         _ghost_fn=ghosts,
         _sd_fn=sd,
     )
+
+
+# --------------------------------------------------------------------------------------------------
+# from a resolved case
+# --------------------------------------------------------------------------------------------------
+def _spec_mesh(spec: dict):
+    return load_mesh(spec["file"], spec.get("scale", 1.0), spec.get("offset", (0.0, 0.0, 0.0)))
+
+
+def surface_wall(spec: dict, lower, upper, walls: Sequence[str], dx: float) -> WallParticles:
+    """The WallParticles of one resolved ``[[surfaces]]`` entry in the box [lower, upper] whose
+    box walls are ``walls`` (side names)."""
+    side = spec["fluid_side"]
+    if spec["type"] == "cylinder":
+        a = _axis_index(spec["axis"])
+        ends = ("left", "right", "bottom", "top", "back", "front")[2 * a : 2 * a + 2]
+        return cylinder_surface(
+            spec["axis"], spec["center"], spec["radius"], lower, upper, dx, side,
+            walled_ends=all(e in walls for e in ends),
+            velocity=spec.get("velocity", (0.0, 0.0, 0.0)),
+        )  # fmt: skip
+    if spec["type"] == "sphere":
+        return sphere_surface(spec["center"], spec["radius"], dx, side)
+    if spec["type"] == "mesh":
+        return mesh_surface(_spec_mesh(spec), dx, side)
+    raise ValueError(f"unknown surface type {spec['type']!r}")
+
+
+def surface_area_volume(spec: dict, lower, upper) -> tuple[float, float]:
+    """The area of a resolved ``[[surfaces]]`` entry and the volume it encloses (a cylinder's
+    over the box length along its axis), for the estimates of rigidsph.io.checks."""
+    if spec["type"] == "cylinder":
+        a = _axis_index(spec["axis"])
+        length = float(upper[a]) - float(lower[a])
+        r = float(spec["radius"])
+        return 2.0 * math.pi * r * length, math.pi * r * r * length
+    if spec["type"] == "sphere":
+        r = float(spec["radius"])
+        return 4.0 * math.pi * r * r, 4.0 / 3.0 * math.pi * r**3
+    mesh = _spec_mesh(spec)
+    return float(mesh.area), float(mesh.volume)

@@ -21,6 +21,7 @@ from ..physics import bodies as bd
 from ..physics.fluid import eos_density, eos_pressure
 from ..physics.geometry import build_particles
 from ..physics.shapes import make_shape, rotate, to_body
+from ..physics.surfaces import surface_wall
 from ..physics.walls import arc_wall, box_walls, polyline_wall
 from .boundary import make_boundary
 
@@ -191,7 +192,7 @@ def build_system(r: dict) -> ParticleSystem:
     boundary = make_boundary(pr.boundary, r["numerics"])
     layers = boundary.ghost_layers
 
-    # ---- walls: the box sides, then extra curves
+    # ---- walls: the box sides, then extra curves (2-D) and surfaces (3-D)
     walls = []
     wall_names = []
     sides = list(dom.get("walls", []))
@@ -224,6 +225,9 @@ def build_system(r: dict) -> ParticleSystem:
                 )
             )
         wall_names.append(f"curve{k}")
+    for k, sf in enumerate(r.get("surfaces", []) or []):  # 3-D fixed surfaces
+        walls.append(surface_wall(sf, pr.lower, pr.upper, sides, dx))
+        wall_names.append(f"surface{k}")
 
     # ---- bodies
     body_specs = list(r.get("bodies", []) or [])

@@ -15,9 +15,9 @@ records:
   ``rigidsph schema PATH`` write them; ``python -m rigidsph.io.schema`` is the same command).
 
 The building blocks are in :mod:`~rigidsph.io.schema.model`; the keys of the simulated problem
-(case, domain, curves, fluid, gravity, bodies, reference) in :mod:`~rigidsph.io.schema.problem`,
-those of the method and its output (resolution, time, numerics, contact, output) in
-:mod:`~rigidsph.io.schema.method`.
+(case, domain, curves, surfaces, fluid, gravity, bodies, reference) in
+:mod:`~rigidsph.io.schema.problem`, those of the method and its output (resolution, time,
+numerics, contact, output) in :mod:`~rigidsph.io.schema.method`.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ SECTIONS: dict[str, Section] = {
         problem.CASE,
         problem.DOMAIN,
         problem.CURVES,
+        problem.SURFACES,
         problem.FLUID,
         problem.GRAVITY,
         method.RESOLUTION,

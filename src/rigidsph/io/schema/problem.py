@@ -1,5 +1,6 @@
-"""The keys of the simulated problem: ``[case]``, ``[domain]``, ``[[curves]]``, ``[fluid]``,
-``[gravity]``, ``[[bodies]]`` and ``[reference]`` (see ``rigidsph.io.schema``)."""
+"""The keys of the simulated problem: ``[case]``, ``[domain]``, ``[[curves]]``,
+``[[surfaces]]``, ``[fluid]``, ``[gravity]``, ``[[bodies]]`` and ``[reference]`` (see
+``rigidsph.io.schema``)."""
 
 from __future__ import annotations
 
@@ -78,7 +79,7 @@ CASE = Section(
             "space dimension",
             default=2,
             choices=SUPPORTED_DIMENSIONS,
-            valid="3-D cases have box walls and no `[[curves]]` or `[[bodies]]` yet",
+            valid="3-D cases have box walls and `[[surfaces]]`, no `[[curves]]` or `[[bodies]]` yet",
             param="dim",
         ),
     ),
@@ -113,7 +114,8 @@ DOMAIN = Section(
             "sides",
             "box sides carrying a no-slip wall",
             default=Default("every side of a non-periodic axis", _default_walls),
-            valid="every side of a non-periodic axis and none of a periodic one",
+            valid="every side of a non-periodic axis and none of a periodic one; in 3-D a side "
+            "that `[[surfaces]]` seal the fluid off from may go without",
         ),
         Key(
             "wall_velocity",
@@ -185,6 +187,95 @@ CURVES = Section(
     array=True,
     noun="curve",
     foreign={"type": "not a key of a {value!r} curve (keys: {keys})"},
+)
+
+
+_CYLINDER = ("type", ("cylinder",))
+_ROUND = ("type", ("cylinder", "sphere"))
+_MESH = ("type", ("mesh",))
+
+SURFACES = Section(
+    "surfaces",
+    (
+        Key(
+            "type",
+            "choice",
+            "kind of surface: a circular cylinder spanning the box along its axis, a sphere, "
+            "or a closed triangle mesh read from a file",
+            choices=("cylinder", "sphere", "mesh"),
+        ),
+        Key(
+            "axis",
+            "choice",
+            "the cylinder's axis",
+            choices=("x", "y", "z"),
+            valid="periodic, or with box walls on both its sides",
+            only=_CYLINDER,
+        ),
+        Key(
+            "center",
+            "vector",
+            "centre of a sphere; a point on a cylinder's axis (its component along the axis "
+            "is not used)",
+            unit="m",
+            valid="the surface inside the box (touching it allowed)",
+            only=_ROUND,
+        ),
+        Key(
+            "radius",
+            "number",
+            "radius",
+            unit="m",
+            gt=0.0,
+            valid="the surface inside the box; ≥ 4 `dx`",
+            only=_ROUND,
+        ),
+        Key(
+            "file",
+            "string",
+            "the mesh file (STL, OBJ, PLY, OFF, ... as read by trimesh), relative to the case "
+            "file's folder; resolved to an absolute path",
+            valid="an existing file holding one closed (watertight), consistently oriented "
+            "triangle mesh",
+            only=_MESH,
+        ),
+        Key(
+            "scale",
+            "number",
+            "factor applied to the file's coordinates (about the file's origin)",
+            default=1.0,
+            gt=0.0,
+            only=_MESH,
+        ),
+        Key(
+            "offset",
+            "vector",
+            "shift applied after `scale`",
+            unit="m",
+            default=_zeros("`[0, 0, 0]`"),
+            valid="the mesh inside the box (touching it allowed)",
+            only=_MESH,
+        ),
+        Key(
+            "fluid_side",
+            "choice",
+            "where the fluid is: inside (a pipe, a spherical or meshed container) or outside "
+            "(a rod, an obstacle)",
+            choices=("inside", "outside"),
+        ),
+        Key(
+            "velocity",
+            "vector",
+            "prescribed velocity of the cylinder, sliding along its axis",
+            unit="m/s",
+            default=_zeros("`[0, 0, 0]`"),
+            valid="along `axis`",
+            only=_CYLINDER,
+        ),
+    ),
+    array=True,
+    noun="surface",
+    foreign={"type": "not a key of a {value!r} surface (keys: {keys})"},
 )
 
 
