@@ -3,15 +3,19 @@
 Files in a run folder::
 
     bodies.csv                  one row per body per output time (BodiesCSV)
-    snapshots/particles_NNNNN.vtu   particle snapshots (SnapshotWriter, through meshio)
-    snapshots/particles.pvd     ParaView collection of the snapshots with their times
+    snapshots/particles_NNNNN.vtu   particle snapshots, ``output.format = "vtu"`` (SnapshotWriter,
+                                through meshio)
+    snapshots/particles.pvd     ParaView collection of the VTU snapshots with their times
+    snapshots/particles.vtkhdf  all snapshots in one file, ``output.format = "vtkhdf"``
+                                (VTKHDFSeries, through h5py)
     run.json                    case (resolved), solver info, timings (write_run_json)
     case.toml                   the resolved case (rigidsph.io.runfolder.write_case_toml)
     checkpoint.h5, checkpoint.1.h5, ...   the newest checkpoints (rigidsph.io.checkpoint)
 
 Snapshot field names understood by :mod:`rigidsph.io.plots`: ``pressure``, ``velocity`` (n × dim),
 ``density``, ``speed`` and ``solid`` (index of the solid a particle belongs to, −1 for fluid; or
-``kind``: 0 = fluid).
+``kind``: 0 = fluid). Points and vectors are written with 3 components in 2-D and 3-D (z = 0 in
+2-D); :func:`read_snapshot` reads a snapshot of either format back.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import json
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -293,6 +298,260 @@ class SnapshotWriter:
         _atomic_write_text(self.pvd_path, text)
 
 
+class VTKHDFSeries:
+    """All particle snapshots of a run in one file, ``snapshots/particles.vtkhdf``: a temporal
+    ``UnstructuredGrid`` of the VTKHDF format (VTK's HDF5 layout, read by ParaView's own
+    reader), written through h5py.
+
+    Each :meth:`write` appends one time step: the points (padded to 3-D), one vertex cell per
+    particle and every field as point data (vectors padded to 3 components), and its time to
+    ``Steps/Values``; ``Steps`` holds each step's offsets into these datasets. The datasets are
+    chunked and gzip-compressed, so the file grows by appending; it is closed after every
+    snapshot, so it is complete between snapshots. The same interface as
+    :class:`SnapshotWriter`: an existing file is continued, :meth:`truncate` drops the steps
+    written after the checkpoint being resumed. Steps are numbered from 0 in the order written.
+    """
+
+    FILENAME = "particles.vtkhdf"
+    VERSION = (2, 0)  # the VTKHDF version whose features the file uses (temporal data)
+    VERTEX = 1  # VTK_VERTEX
+    CHUNK_ROWS = 1 << 16
+    _COUNTS = ("NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds")
+    _STEP_ARRAYS = (
+        "Values",
+        "PartOffsets",
+        "NumberOfParts",
+        "PointOffsets",
+        "CellOffsets",
+        "ConnectivityIdOffsets",
+    )
+
+    def __init__(self, out_dir: str | os.PathLike, dim: int):
+        self.out_dir = Path(out_dir)
+        self.dir = self.out_dir / "snapshots"
+        self.dim = dim
+        self.path = self.dir / self.FILENAME
+
+    @property
+    def steps(self) -> int:
+        """The number of time steps in the file (0 where there is none)."""
+        if not self.path.exists():
+            return 0
+        import h5py
+
+        with h5py.File(self.path, "r") as f:
+            return int(f["VTKHDF/Steps"].attrs["NSteps"])
+
+    def _dataset(self, group, name: str, data: np.ndarray) -> None:
+        """Append ``data`` along the first axis of ``group[name]``, created where missing."""
+        if name not in group:
+            chunk = (min(self.CHUNK_ROWS, max(len(data), 1)), *data.shape[1:])
+            group.create_dataset(
+                name,
+                data=data,
+                maxshape=(None, *data.shape[1:]),
+                chunks=chunk,
+                compression="gzip",
+                shuffle=True,
+            )
+            return
+        ds = group[name]
+        if ds.shape[1:] != data.shape[1:] or ds.dtype != data.dtype:
+            raise ValueError(
+                f"{self.path}: {name} holds {ds.dtype} of shape (*, {ds.shape[1:]}), "
+                f"a step brings {data.dtype} of shape (*, {data.shape[1:]})"
+            )
+        k = ds.shape[0]
+        ds.resize(k + len(data), axis=0)
+        ds[k:] = data
+
+    def write(self, index: int, time: float, x: np.ndarray, fields: dict[str, np.ndarray]) -> Path:
+        """Append time step ``index`` (the number of steps written so far) at ``time``."""
+        import h5py
+
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise ValueError(f"positions must have shape (n, {self.dim}), got {x.shape}")
+        n = x.shape[0]
+        points = np.zeros((n, 3))
+        points[:, : self.dim] = x
+        point_data = {}
+        for name, arr in fields.items():
+            if "/" in name or "." in name:
+                raise ValueError(f"field {name!r}: VTKHDF array names cannot hold '/' or '.'")
+            arr = np.asarray(arr)
+            if arr.shape[0] != n:
+                raise ValueError(f"field {name!r} has {arr.shape[0]} values for {n} particles")
+            if arr.dtype == np.bool_:
+                arr = arr.astype(np.uint8)
+            if arr.ndim == 2 and arr.shape[1] == self.dim and self.dim < 3:
+                arr = np.hstack([arr, np.zeros((n, 3 - self.dim), dtype=arr.dtype)])
+            point_data[name] = np.ascontiguousarray(arr)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with h5py.File(self.path, "a") as f:
+            if "VTKHDF" not in f:
+                root = f.create_group("VTKHDF")
+                root.attrs["Version"] = np.array(self.VERSION, dtype=np.int64)
+                kind = "UnstructuredGrid"
+                root.attrs.create("Type", kind.encode("ascii"), dtype=f"S{len(kind)}")
+                for g in ("PointData", "CellData", "FieldData"):
+                    root.create_group(g)
+                steps = root.create_group("Steps")
+                steps.attrs["NSteps"] = np.int64(0)
+                steps.create_group("PointDataOffsets")
+                for g in ("CellDataOffsets", "FieldDataOffsets"):
+                    steps.create_group(g)
+            root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
+            nsteps = int(steps.attrs["NSteps"])
+            if int(index) != nsteps:
+                raise ValueError(f"{self.path} holds {nsteps} steps: step {index} cannot follow")
+            have = set(root["PointData"])
+            if nsteps and have != set(point_data):
+                raise ValueError(
+                    f"{self.path}: the steps hold the fields {sorted(have)}, "
+                    f"this one {sorted(point_data)}"
+                )
+            p0 = int(root["Points"].shape[0]) if "Points" in root else 0
+            c0 = p0  # one vertex cell, one connectivity id per particle
+            ids = np.arange(n, dtype=np.int64)
+            self._dataset(root, "Points", points)
+            self._dataset(root, "Types", np.full(n, self.VERTEX, dtype=np.uint8))
+            self._dataset(root, "Connectivity", ids)
+            self._dataset(root, "Offsets", np.arange(n + 1, dtype=np.int64))
+            for name in self._COUNTS:
+                self._dataset(root, name, np.array([n], dtype=np.int64))
+            for name, arr in point_data.items():
+                self._dataset(root["PointData"], name, arr)
+                self._dataset(steps["PointDataOffsets"], name, np.array([p0], dtype=np.int64))
+            step = {
+                "Values": np.array([time], dtype=np.float64),
+                "PartOffsets": np.array([nsteps], dtype=np.int64),
+                "NumberOfParts": np.array([1], dtype=np.int64),
+                "PointOffsets": np.array([p0], dtype=np.int64),
+                "CellOffsets": np.array([c0], dtype=np.int64),
+                "ConnectivityIdOffsets": np.array([c0], dtype=np.int64),
+            }
+            for name, value in step.items():
+                self._dataset(steps, name, value)
+            steps.attrs["NSteps"] = np.int64(nsteps + 1)
+        return self.path
+
+    def truncate(self, count: int) -> None:
+        """Keep the first ``count`` steps; later writes follow them."""
+        import h5py
+
+        if not self.path.exists():
+            return
+        with h5py.File(self.path, "a") as f:
+            root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
+            nsteps = int(steps.attrs["NSteps"])
+            keep = max(0, min(int(count), nsteps))
+            if keep == nsteps:
+                return
+            npts = root["NumberOfPoints"][:keep]
+            total = int(npts.sum())
+            for name in ("Points", "Types", "Connectivity"):
+                root[name].resize(total, axis=0)
+            root["Offsets"].resize(total + keep, axis=0)
+            for name in self._COUNTS:
+                root[name].resize(keep, axis=0)
+            for ds in root["PointData"].values():
+                ds.resize(total, axis=0)
+            for name in self._STEP_ARRAYS:
+                steps[name].resize(keep, axis=0)
+            for ds in steps["PointDataOffsets"].values():
+                ds.resize(keep, axis=0)
+            steps.attrs["NSteps"] = np.int64(keep)
+
+
+def snapshot_writer(
+    out_dir: str | os.PathLike, dim: int, fmt: str = "vtu"
+) -> SnapshotWriter | VTKHDFSeries:
+    """The snapshot writer of ``output.format`` ``fmt``: ``"vtu"`` (a VTU file per snapshot and
+    the .pvd collection) or ``"vtkhdf"`` (one VTKHDF file)."""
+    if fmt == "vtu":
+        return SnapshotWriter(out_dir, dim)
+    if fmt == "vtkhdf":
+        return VTKHDFSeries(out_dir, dim)
+    raise ValueError(f"unknown snapshot format {fmt!r} (valid: 'vtu', 'vtkhdf')")
+
+
+@dataclass(frozen=True)
+class SnapshotData:
+    """One snapshot as read back: ``points`` (n, 3), ``point_data`` ``{name: array}`` (vectors
+    with 3 components), ``time`` (s; None where the file does not say)."""
+
+    points: np.ndarray
+    point_data: dict[str, np.ndarray]
+    time: float | None
+
+
+def read_snapshot(path: str | os.PathLike, step: int | None = None) -> SnapshotData:
+    """A snapshot of either format: a VTU file (through meshio; ``step`` ignored) or step
+    ``step`` of a VTKHDF series (the last one when ``step`` is None; negative from the end)."""
+    path = Path(path)
+    if path.suffix == ".vtkhdf":
+        return _read_vtkhdf_step(path, step)
+    import meshio
+
+    mesh = meshio.read(path)
+    pdata = {name: np.asarray(a) for name, a in mesh.point_data.items()}
+    tv = mesh.field_data.get("TimeValue")
+    time = float(np.ravel(tv)[0]) if tv is not None and np.size(tv) else None
+    return SnapshotData(np.asarray(mesh.points, dtype=np.float64), pdata, time)
+
+
+def _read_vtkhdf_step(path: Path, step: int | None) -> SnapshotData:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
+        nsteps = int(steps.attrs["NSteps"])
+        k = nsteps - 1 if step is None else int(step)
+        if k < 0:
+            k += nsteps
+        if not 0 <= k < nsteps:
+            raise IndexError(f"{path} holds {nsteps} steps, not step {step}")
+        part = int(steps["PartOffsets"][k])
+        n = int(root["NumberOfPoints"][part])
+        p0 = int(steps["PointOffsets"][k])
+        points = np.asarray(root["Points"][p0 : p0 + n], dtype=np.float64)
+        pdata = {}
+        for name, ds in root["PointData"].items():
+            offsets = steps["PointDataOffsets"].get(name)
+            o = int(offsets[k]) if offsets is not None else p0
+            pdata[name] = np.asarray(ds[o : o + n])
+        time = float(steps["Values"][k])
+    return SnapshotData(points, pdata, time)
+
+
+def vtkhdf_times(path: str | os.PathLike) -> list[float]:
+    """The times of the steps of a VTKHDF series, in step order."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        steps = f["VTKHDF/Steps"]
+        return [float(t) for t in steps["Values"][: int(steps.attrs["NSteps"])]]
+
+
+def snapshot_entries(out_dir: str | os.PathLike) -> list[tuple[float, Path, int | None]]:
+    """The snapshots of a run folder in time order, whichever format was written:
+    ``(time, file, step)`` with ``step`` the step in a VTKHDF series (None for a VTU file)."""
+    snap = Path(out_dir) / "snapshots"
+    series = snap / VTKHDFSeries.FILENAME
+    entries: list[tuple[float, Path, int | None]] = []
+    if series.exists():
+        entries += [(t, series, k) for k, t in enumerate(vtkhdf_times(series))]
+    pvd = snap / "particles.pvd"
+    if pvd.exists():
+        try:
+            listed = read_pvd(pvd)
+        except ET.ParseError:
+            listed = []
+        entries += [(t, snap / name, None) for t, name in listed if (snap / name).exists()]
+    return sorted(entries, key=lambda e: e[0])
+
+
 def _add_time_value(path: Path, time: float) -> None:
     """Insert ``<FieldData><DataArray Name="TimeValue">`` into a VTU file written by meshio.
 
@@ -337,16 +596,12 @@ def read_pvd(path: str | os.PathLike) -> list[tuple[float, str]]:
 
 
 def last_snapshot(out_dir: str | os.PathLike) -> Path | None:
-    """Path of the latest particle snapshot of a run folder, or None."""
+    """Path of the latest particle snapshot of a run folder (a VTU file, or the VTKHDF series,
+    whose last step it is: :func:`read_snapshot` reads that by default), or None."""
     snap = Path(out_dir) / "snapshots"
-    pvd = snap / "particles.pvd"
-    if pvd.exists():
-        try:
-            entries = [e for e in read_pvd(pvd) if (snap / e[1]).exists()]
-        except ET.ParseError:
-            entries = []
-        if entries:
-            return snap / max(entries, key=lambda e: e[0])[1]
+    entries = snapshot_entries(out_dir)
+    if entries:
+        return entries[-1][1]
     files = sorted(snap.glob("particles_*.vtu"))
     return files[-1] if files else None
 

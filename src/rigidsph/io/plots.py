@@ -10,14 +10,16 @@ with ``save=True`` (the default: ``rigidsph plot`` and the end of a run) it writ
 ``out_dir/plots/``:
 
 * ``trajectories.png`` — y against x for every body, with the domain box, curves and the bodies'
-  initial outlines;
+  initial outlines (this and the next two only where the run has bodies);
 * ``velocities.png`` — vx, vy and omega against t per moving body; the reference data, when present, as
   markers on the panel of its quantity (an extra panel when the quantity is not one of these),
   labelled with ``reference.label`` (the publication; ``reference.source`` is not drawn);
 * ``forces.png`` — fx, fy and torque against t per body (total solid, pressure part dashed,
   viscous part dotted);
-* ``pressure_last.png`` and ``speed_last.png`` — the last particle snapshot, if any, coloured by
-  pressure and by |velocity| (:func:`plot_snapshot`).
+* ``pressure_last.png`` and ``speed_last.png`` — the last particle snapshot, if any (VTU or the
+  last step of a VTKHDF series), coloured by pressure and by |velocity| (:func:`plot_snapshot`);
+  in 3-D two plane sections through the middle of the domain, the cross-section normal to the
+  mean flow and the plane along it (:func:`section_planes`, :func:`section_mask`).
 
 Every axis is labelled with its unit (:func:`column_label`); legends are placed inside their axes.
 """
@@ -30,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from rigidsph.io.output import last_snapshot, read_bodies_csv, read_run_json
+from rigidsph.io.output import AXES, last_snapshot, read_bodies_csv, read_run_json, read_snapshot
 
 FIELD_ALIASES = {
     "pressure": ("pressure", "p", "P"),
@@ -284,15 +286,15 @@ def forces_figure(data: dict, case: dict | None = None):
 
 def plot_run(out_dir: str | os.PathLike, save: bool = True) -> dict:
     """The plots of a run folder: ``{file name: Figure}`` (``trajectories.png``,
-    ``velocities.png``, ``forces.png``, and ``pressure_last.png``, ``speed_last.png`` when the
-    run has snapshots). With ``save`` each is also written to ``out_dir/plots/<file name>``."""
+    ``velocities.png``, ``forces.png`` when the run has bodies, and ``pressure_last.png``,
+    ``speed_last.png`` when it has snapshots). With ``save`` each is also written to ``out_dir/plots/<file name>``."""
     out_dir = Path(out_dir)
     data, case = _read_run(out_dir)
-    figures = {
-        "trajectories.png": trajectories_figure(data, case),
-        "velocities.png": velocities_figure(data, case),
-        "forces.png": forces_figure(data, case),
-    }
+    figures = {}
+    if data:  # a run without bodies has no body plots
+        figures["trajectories.png"] = trajectories_figure(data, case)
+        figures["velocities.png"] = velocities_figure(data, case)
+        figures["forces.png"] = forces_figure(data, case)
     snap = last_snapshot(out_dir)
     if snap is not None:
         figures["pressure_last.png"] = snapshot_figure(snap, "pressure", case=case)
@@ -308,42 +310,56 @@ def plot_snapshot(
     field: str,
     png_path: str | os.PathLike | None = None,
     case: dict | None = None,
+    step: int | None = None,
 ):
     """:func:`snapshot_figure`, also written to ``png_path`` when given; returns the Figure."""
-    fig = snapshot_figure(vtu_path, field, case=case)
+    fig = snapshot_figure(vtu_path, field, case=case, step=step)
     if png_path is not None:
         save_figure(fig, png_path)
     return fig
 
 
-def snapshot_figure(vtu_path: str | os.PathLike, field: str, case: dict | None = None):
-    """Scatter plot of a VTU snapshot coloured by ``field``; returns the Figure.
-
-    ``field`` is a point-data name (``pressure``, ``density``, ...; a vector field is shown by its
-    magnitude) or ``"speed"`` for |velocity|. Boundary particles (``solid`` >= 0, or ``kind`` != 0)
-    are drawn as small grey dots. The snapshot time (field data ``TimeValue``) goes in the title.
-    """
-    import meshio
-
-    mesh = meshio.read(vtu_path)
-    pts = np.asarray(mesh.points)[:, :2]
-    pdata = mesh.point_data
+def _field_values(pdata: dict, field: str, where: str | os.PathLike) -> np.ndarray:
+    """The values to colour by: ``field`` (a vector field by its magnitude) or ``"speed"``."""
     if field == "speed" and "speed" in pdata:
-        values = np.asarray(pdata["speed"], dtype=float).ravel()
-    elif field == "speed":
+        return np.asarray(pdata["speed"], dtype=float).ravel()
+    if field == "speed":
         v = _find(pdata, "velocity")
         if v is None:
-            raise KeyError(f"{vtu_path}: no velocity field for 'speed' (have {sorted(pdata)})")
-        values = np.linalg.norm(np.atleast_2d(np.asarray(v, dtype=float).T).T, axis=1)
-    else:
-        v = _find(pdata, field)
-        if v is None:
-            raise KeyError(f"{vtu_path}: no field {field!r} (have {sorted(pdata)})")
-        v = np.asarray(v, dtype=float)
-        values = np.linalg.norm(v, axis=1) if v.ndim == 2 else v
-    fluid = _fluid_mask(pdata, len(pts))
-    tv = mesh.field_data.get("TimeValue")
-    time = float(np.ravel(tv)[0]) if tv is not None and np.size(tv) else None
+            raise KeyError(f"{where}: no velocity field for 'speed' (have {sorted(pdata)})")
+        return np.linalg.norm(np.atleast_2d(np.asarray(v, dtype=float).T).T, axis=1)
+    v = _find(pdata, field)
+    if v is None:
+        raise KeyError(f"{where}: no field {field!r} (have {sorted(pdata)})")
+    v = np.asarray(v, dtype=float)
+    return np.linalg.norm(v, axis=1) if v.ndim == 2 else v
+
+
+def snapshot_figure(
+    vtu_path: str | os.PathLike,
+    field: str,
+    case: dict | None = None,
+    step: int | None = None,
+):
+    """Scatter plot of a snapshot coloured by ``field``; returns the Figure.
+
+    ``vtu_path`` is a VTU file or a VTKHDF series (``step``: its step, the last by default).
+    ``field`` is a point-data name (``pressure``, ``density``, ...; a vector field is shown by its
+    magnitude) or ``"speed"`` for |velocity|. Boundary particles (``solid`` >= 0, or ``kind`` != 0)
+    are drawn as small grey dots. The snapshot time goes in the title. A 3-D snapshot
+    (``case.dimension = 3``, or points off the plane z = 0) is shown as two plane sections
+    (:func:`_sections_figure`).
+    """
+    data = read_snapshot(vtu_path, step)
+    pdata = data.point_data
+    values = _field_values(pdata, field, vtu_path)
+    fluid = _fluid_mask(pdata, len(data.points))
+    z = data.points[:, 2]
+    dim = _dim(case) if case else (3 if z.size and np.ptp(z) > 0 else 2)
+    if dim == 3:
+        return _sections_figure(data.points, pdata, values, fluid, data.time, field, case)
+    pts = data.points[:, :2]
+    time = data.time
 
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     if case and case.get("domain"):
@@ -378,4 +394,94 @@ def snapshot_figure(vtu_path: str | os.PathLike, field: str, case: dict | None =
     label = "|velocity|" if field == "speed" else field
     ax.set_title(f"{label} at t = {time:.4g} s" if time is not None else label)
     fig.tight_layout()
+    return fig
+
+
+def flow_axis(pdata: dict, fluid: np.ndarray, case: dict | None = None) -> int:
+    """The axis of the mean flow of a 3-D snapshot: that of the largest mean fluid velocity
+    component where the mean flow is at least a tenth of the mean speed, else that of the
+    largest component of ``fluid.body_force``, else x (0)."""
+    v = _find(pdata, "velocity")
+    if v is not None and fluid.any():
+        v = np.asarray(v, dtype=float)[fluid][:, :3]
+        mean = np.abs(v.mean(axis=0))
+        speed = float(np.linalg.norm(v, axis=1).mean())
+        if speed > 0 and mean.max() >= 0.1 * speed:
+            return int(np.argmax(mean))
+    force = ((case or {}).get("fluid") or {}).get("body_force")
+    if force is not None and np.any(np.asarray(force, dtype=float) != 0):
+        return int(np.argmax(np.abs(np.asarray(force, dtype=float)[:3])))
+    return 0
+
+
+def section_planes(axis: int) -> list[tuple[int, int, int]]:
+    """The two sections of a 3-D snapshot whose mean flow is along ``axis``, as (horizontal
+    axis, vertical axis, normal axis): the cross-section normal to the flow, then the plane
+    of the flow and the lowest other axis (flow along x: the y–z plane, then x–y)."""
+    others = [a for a in range(3) if a != axis]
+    longitudinal = sorted((axis, others[0]))
+    return [(others[0], others[1], axis), (longitudinal[0], longitudinal[1], others[1])]
+
+
+def section_mask(
+    pts: np.ndarray, normal: int, fluid: np.ndarray, dx: float, centre: float
+) -> tuple[np.ndarray, float]:
+    """The particles of the slab |x_normal − c| < dx/2, with ``c`` the ``normal`` coordinate
+    of the fluid particle nearest to ``centre`` (one lattice layer, not the two beside a
+    mid-plane that falls between layers); returns (mask, c)."""
+    coord = pts[:, normal]
+    ref = coord[fluid] if fluid.any() else coord
+    c = float(ref[np.argmin(np.abs(ref - centre))]) if len(ref) else float(centre)
+    return np.abs(coord - c) < 0.5 * dx, c
+
+
+def _sections_figure(pts, pdata, values, fluid, time, field, case):
+    """A 3-D snapshot as two plane sections side by side, each the particles of a slab one
+    spacing thick (:func:`section_mask`) through the middle of the domain: the cross-section
+    normal to the mean flow (:func:`flow_axis`; a duct along x: the y–z plane at mid-x) and the
+    plane along it (x–y at mid-z), on one colour scale."""
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    dom = (case or {}).get("domain") or {}
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    if len(dom.get("lower") or []) == 3 and len(dom.get("upper") or []) == 3:
+        lo = np.minimum(lo, dom["lower"])
+        hi = np.maximum(hi, dom["upper"])
+    ext = np.maximum(hi - lo, 1e-300)
+    dx = ((case or {}).get("resolution") or {}).get("dx")
+    if not dx:
+        dx = float(np.prod(ext) / max(1, int(fluid.sum()))) ** (1.0 / 3.0)
+    planes = section_planes(flow_axis(pdata, fluid, case))
+    ratios = [float(np.clip(ext[h] / ext[v], 0.2, 5.0)) for h, v, _ in planes]
+    height = 4.2
+    width = float(np.clip(height * 0.8 * sum(ratios) + 1.6, 6.0, 14.0))
+    fig = Figure(figsize=(width, height), layout="constrained")
+    axes = fig.subplots(1, 2, width_ratios=ratios)
+    masks = [section_mask(pts, nrm, fluid, dx, 0.5 * (lo[nrm] + hi[nrm])) for *_, nrm in planes]
+    shown = np.concatenate([values[m & fluid] for m, _ in masks])
+    norm = Normalize(*(float(shown.min()), float(shown.max())) if shown.size else (0.0, 1.0))
+    sc = None
+    for ax, (h, v, nrm), (mask, c), ratio in zip(axes, planes, masks, ratios, strict=True):
+        f, b = mask & fluid, mask & ~fluid
+        n_across = max(1.0, ext[h] / dx)
+        panel_pts = 72.0 * (width - 1.6) * ratio / sum(ratios) * 0.85
+        size = float(np.clip((panel_pts / n_across) ** 2, 0.05, 60.0))
+        if b.any():
+            ax.scatter(pts[b, h], pts[b, v], s=size * 0.5, c="0.5", marker=".", lw=0)
+        sc = ax.scatter(
+            pts[f, h], pts[f, v], s=size, c=values[f], cmap="viridis", norm=norm, marker="s", lw=0
+        )
+        ax.set_xlim(lo[h], hi[h])
+        ax.set_ylim(lo[v], hi[v])
+        ax.set_aspect("equal")
+        ax.xaxis.set_major_locator(MaxNLocator(3, steps=[1, 2, 5, 10]))
+        ax.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 5, 10]))
+        ax.set_xlabel(f"{AXES[h]} [m]")
+        ax.set_ylabel(f"{AXES[v]} [m]")
+        ax.set_title(f"{AXES[h]}–{AXES[v]} plane at {AXES[nrm]} = {c:.4g} m", fontsize="medium")
+    fig.colorbar(sc, ax=list(axes), label=FIELD_LABELS.get(field, f"{field} [–]"), shrink=0.9)
+    label = "|velocity|" if field == "speed" else field
+    fig.suptitle(f"{label} at t = {time:.4g} s" if time is not None else label)
     return fig

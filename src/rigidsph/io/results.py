@@ -6,7 +6,7 @@
     run.case                      # the resolved case (dict), as run.json holds it
     run.info                      # all of run.json (status, throughput, warnings, ...)
     run.history                   # bodies.csv: a pandas DataFrame (else {body: {column: array}})
-    t, snap = run.snapshots[-1]   # the last snapshot, read (with meshio) on first access
+    t, snap = run.snapshots[-1]   # the last snapshot, read on first access (VTU or VTKHDF)
     snap.x, snap["pressure"]      # positions (n, dim) and fields as NumPy arrays
     run.plot()                    # the plots as matplotlib Figures ({file name: Figure})
 
@@ -24,39 +24,43 @@ from typing import Any
 
 import numpy as np
 
-from rigidsph.io.output import read_bodies_csv, read_pvd, read_run_json
+from rigidsph.io.output import read_bodies_csv, read_run_json, read_snapshot, snapshot_entries
 
 
 class Snapshot:
-    """One particle snapshot (a VTU file), read with meshio on first access.
+    """One particle snapshot, read on first access: a VTU file (``step`` None) or step
+    ``step`` of the VTKHDF series ``path`` (io.output.read_snapshot).
 
     ``x``: positions, (n, dim); ``fields``: ``{name: array}`` (``velocity`` (n, dim),
     ``pressure``, ``density``, ``speed``, ``solid``: the index of the solid a particle belongs
-    to, −1 for fluid); ``snap["pressure"]`` is ``snap.fields["pressure"]``; ``fluid``: the mask
-    of the fluid particles; ``time``: the simulated time (s).
+    to, −1 for fluid; ``kind``: 0 fluid, 1 wall, 2 body; ``normal`` (n, dim): the surface
+    normal of a solid particle); ``snap["pressure"]`` is ``snap.fields["pressure"]``;
+    ``fluid``: the mask of the fluid particles; ``time``: the simulated time (s).
     """
 
-    def __init__(self, path: str | os.PathLike, time: float | None = None, dim: int = 2):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        time: float | None = None,
+        dim: int = 2,
+        step: int | None = None,
+    ):
         self.path = Path(path)
         self._time = time
         self.dim = int(dim)
+        self.step = step
         self._data: tuple[np.ndarray, dict[str, np.ndarray], float | None] | None = None
 
     def _read(self) -> tuple[np.ndarray, dict[str, np.ndarray], float | None]:
         if self._data is None:
-            import meshio
-
-            mesh = meshio.read(self.path)
+            data = read_snapshot(self.path, self.step)
             d = self.dim
-            x = np.asarray(mesh.points, dtype=np.float64)[:, :d].copy()
+            x = data.points[:, :d].copy()
             fields = {}
-            for name, a in mesh.point_data.items():
-                a = np.asarray(a)
-                # vectors were padded to 3 components for ParaView (io.output.SnapshotWriter)
+            for name, a in data.point_data.items():
+                # vectors were padded to 3 components for ParaView (io.output)
                 fields[name] = a[:, :d].copy() if a.ndim == 2 and a.shape[1] == 3 else a
-            tv = mesh.field_data.get("TimeValue")
-            t = float(np.ravel(tv)[0]) if tv is not None and np.size(tv) else None
-            self._data = (x, fields, t)
+            self._data = (x, fields, data.time)
         return self._data
 
     @property
@@ -95,26 +99,24 @@ class Snapshot:
         """The snapshot coloured by ``field`` (or ``"speed"``) as a matplotlib Figure."""
         from rigidsph.io.plots import snapshot_figure
 
-        return snapshot_figure(self.path, field, case=case)
+        return snapshot_figure(self.path, field, case=case, step=self.step)
 
     def __repr__(self) -> str:
+        step = f", step={self.step}" if self.step is not None else ""
         t = f", t={self._time:g} s" if self._time is not None else ""
-        return f"Snapshot({self.path.name!r}{t})"
+        return f"Snapshot({self.path.name!r}{step}{t})"
 
 
 class Snapshots(Sequence):
-    """The snapshots of a run as a sequence of ``(time, Snapshot)``, in time order, from
-    ``snapshots/particles.pvd`` (files listed there but missing are left out). Indexing
-    creates the Snapshot; its file is read when its arrays are first asked for."""
+    """The snapshots of a run as a sequence of ``(time, Snapshot)``, in time order, whichever
+    ``output.format`` wrote them: the VTU files of ``snapshots/particles.pvd`` (files listed
+    there but missing are left out) or the steps of ``snapshots/particles.vtkhdf``. Indexing
+    creates the Snapshot; its data are read when its arrays are first asked for."""
 
     def __init__(self, run_dir: str | os.PathLike, dim: int = 2):
         self.dir = Path(run_dir) / "snapshots"
         self.dim = dim
-        pvd = self.dir / "particles.pvd"
-        entries = read_pvd(pvd) if pvd.exists() else []
-        self.entries = sorted(
-            ((t, name) for t, name in entries if (self.dir / name).exists()), key=lambda e: e[0]
-        )
+        self.entries = snapshot_entries(run_dir)
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -122,8 +124,8 @@ class Snapshots(Sequence):
     def __getitem__(self, k):
         if isinstance(k, slice):
             return [self[i] for i in range(*k.indices(len(self)))]
-        t, name = self.entries[k]
-        return t, Snapshot(self.dir / name, time=t, dim=self.dim)
+        t, path, step = self.entries[k]
+        return t, Snapshot(path, time=t, dim=self.dim, step=step)
 
     def __iter__(self) -> Iterator[tuple[float, Snapshot]]:
         for k in range(len(self)):
@@ -131,7 +133,7 @@ class Snapshots(Sequence):
 
     @property
     def times(self) -> np.ndarray:
-        return np.array([t for t, _ in self.entries], dtype=np.float64)
+        return np.array([e[0] for e in self.entries], dtype=np.float64)
 
     def at(self, time: float) -> tuple[float, Snapshot]:
         """The snapshot nearest to ``time``."""

@@ -21,7 +21,7 @@ import numpy as np
 from .. import __version__
 from ..io.checkpoint import save_rotating
 from ..io.errors import SimulationError
-from ..io.output import BodiesCSV, SnapshotWriter, bodies_columns, write_run_json
+from ..io.output import BodiesCSV, bodies_columns, snapshot_writer, write_run_json
 from ..io.schema import stored_value
 from ..physics import bodies as bd
 from ..physics.contact import make_contact
@@ -176,13 +176,22 @@ class Simulation:
         return np.hstack(cols).astype(np.float64)
 
     def snapshot_fields(self) -> dict:
+        """The point fields of a snapshot: velocity, pressure, density, speed, ``solid`` (the
+        index of a particle's solid, −1 for fluid), ``kind`` (0 fluid, 1 wall, 2 body) and
+        ``normal`` (a solid particle's outward surface normal, 0 for fluid)."""
         s = self.system
+        kind = np.zeros(s.n, dtype=np.uint8)
+        if s.n > s.nf:
+            walls = self.system.solids.kind[s.solid[s.nf :]] == bd.WALL
+            kind[s.nf :] = np.where(walls, 1, 2)
         return {
             "velocity": s.v,
             "pressure": s.p,
             "density": s.rho,
             "solid": s.solid.astype(np.float64),
             "speed": np.sqrt((s.v**2).sum(1)),
+            "kind": kind,
+            "normal": s.normal,
         }
 
     def state_arrays(self) -> dict:
@@ -287,7 +296,8 @@ class Simulation:
         else:
             csv = BodiesCSV(out / "bodies.csv", dim, names, resume=True)
             csv.truncate(int(resume_meta["bodies_rows"]))
-        snaps = SnapshotWriter(out, dim) if self.snap_interval > 0 else None
+        fmt = stored_value(self.case, "output", "format")
+        snaps = snapshot_writer(out, dim, fmt) if self.snap_interval > 0 else None
         if snaps is not None and resume_meta is not None:
             snaps.truncate(self.snap_index)
         ckpt = out / CHECKPOINT

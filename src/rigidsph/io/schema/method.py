@@ -255,11 +255,24 @@ OUTPUT = Section(
         Key(
             "snapshot_interval",
             "number",
-            "time between particle snapshots (VTU)",
+            "time between particle snapshots (in `format`)",
             unit="s",
             default=_after_end(20),
             ge=0.0,
             zero="none",
+        ),
+        Key(
+            "format",
+            "choice",
+            'format of the particle snapshots, both opened by ParaView: `"vtu"` writes a '
+            "file per snapshot, `snapshots/particles_NNNNN.vtu`, and the collection "
+            '`snapshots/particles.pvd`; `"vtkhdf"` writes every snapshot into one file, '
+            "`snapshots/particles.vtkhdf` (a temporal VTKHDF unstructured grid, HDF5, "
+            "gzip-compressed; ParaView 5.12 or later), for runs with many snapshots or "
+            "many particles. Each holds the points (3-D; z = 0 in 2-D) and the point "
+            "fields velocity, pressure, density, speed, solid, kind and normal",
+            default="vtu",
+            choices=("vtu", "vtkhdf"),
         ),
         Key(
             "checkpoint_interval",
