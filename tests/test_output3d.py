@@ -202,7 +202,7 @@ def test_vtkhdf_series_truncates_and_continues(tmp_path, dim):
         x = rng.random((n, dim))
         xs.append(x)
         w.write(k, 0.1 * k, x, {"velocity": -x, "pressure": x[:, 0], "solid": np.zeros(n)})
-    with pytest.raises(ValueError, match="step 5 cannot follow"):
+    with pytest.raises(ValueError, match="snapshot 5 cannot follow"):
         w.write(5, 0.5, xs[0], {"velocity": -xs[0], "pressure": xs[0][:, 0], "solid": np.zeros(4)})
     with pytest.raises(ValueError, match="fields"):
         w.write(3, 0.3, xs[0], {"velocity": -xs[0]})
@@ -225,6 +225,36 @@ def test_vtkhdf_series_truncates_and_continues(tmp_path, dim):
     with h5py.File(w.path, "r") as f:
         assert f["VTKHDF/Points"].shape == (9, 3) and f["VTKHDF/Offsets"].shape == (11,)
         assert list(f["VTKHDF/Steps/PointOffsets"]) == [0, 4]
+
+
+def test_damaged_series_is_named_and_can_be_moved_away(tmp_path):
+    """A series cut short (a run killed while writing it) stops a resume with a message naming
+    it; moved away, the resumed run starts a new file at the snapshot it continues from."""
+    from rigidsph.io.errors import SimulationError
+
+    w = VTKHDFSeries(tmp_path, 3)
+    x = np.arange(12.0).reshape(4, 3)
+    for k in range(3):
+        w.write(k, 0.1 * k, x, {"pressure": x[:, 0]})
+    data = w.path.read_bytes()
+    w.path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(SimulationError, match="particles.vtkhdf cannot be read.*move it away"):
+        w.truncate(2)
+    with pytest.raises(SimulationError, match="cannot be read"):
+        snapshot_entries(tmp_path)
+    w.path.rename(tmp_path / "old.vtkhdf")
+    w.truncate(2)  # no file: nothing to drop
+    w.write(2, 0.2, x, {"pressure": x[:, 0]})
+    w.write(3, 0.3, x + 1, {"pressure": x[:, 0]})
+    with h5py.File(w.path, "r") as f:
+        assert int(f.attrs["first_snapshot"]) == 2
+    assert [(t, k) for t, _, k in snapshot_entries(tmp_path)] == [(0.2, 0), (0.3, 1)]
+    w.truncate(3)  # snapshots 0-2 kept: the file's first step
+    assert w.steps == 1
+    w.truncate(1)  # before the file's first snapshot: empty, starting afresh at snapshot 1
+    assert w.steps == 0
+    w.write(1, 0.1, x, {"pressure": x[:, 0]})
+    assert read_snapshot(w.path).time == 0.1
 
 
 def test_snapshots_read_by_vtk(tmp_path, vtu_run):

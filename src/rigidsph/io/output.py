@@ -309,7 +309,10 @@ class VTKHDFSeries:
     chunked and gzip-compressed, so the file grows by appending; it is closed after every
     snapshot, so it is complete between snapshots. The same interface as
     :class:`SnapshotWriter`: an existing file is continued, :meth:`truncate` drops the steps
-    written after the checkpoint being resumed. Steps are numbered from 0 in the order written.
+    written after the checkpoint being resumed. The file's steps are the run's snapshots from
+    index ``first_snapshot`` (an attribute of the file's root, outside the ``VTKHDF`` group: 0,
+    unless a damaged file was moved away and the run resumed), in order. A file that cannot be
+    read raises :class:`~rigidsph.io.errors.SimulationError` naming it.
     """
 
     FILENAME = "particles.vtkhdf"
@@ -337,10 +340,11 @@ class VTKHDFSeries:
         """The number of time steps in the file (0 where there is none)."""
         if not self.path.exists():
             return 0
-        import h5py
-
-        with h5py.File(self.path, "r") as f:
+        with self._open("r") as f:
             return int(f["VTKHDF/Steps"].attrs["NSteps"])
+
+    def _open(self, mode: str):
+        return _open_vtkhdf(self.path, mode)
 
     def _dataset(self, group, name: str, data: np.ndarray) -> None:
         """Append ``data`` along the first axis of ``group[name]``, created where missing."""
@@ -366,9 +370,8 @@ class VTKHDFSeries:
         ds[k:] = data
 
     def write(self, index: int, time: float, x: np.ndarray, fields: dict[str, np.ndarray]) -> Path:
-        """Append time step ``index`` (the number of steps written so far) at ``time``."""
-        import h5py
-
+        """Append snapshot ``index`` (the next one: the file's ``first_snapshot`` plus its
+        steps) at ``time`` as the file's next step."""
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.dim:
             raise ValueError(f"positions must have shape (n, {self.dim}), got {x.shape}")
@@ -388,8 +391,9 @@ class VTKHDFSeries:
                 arr = np.hstack([arr, np.zeros((n, 3 - self.dim), dtype=arr.dtype)])
             point_data[name] = np.ascontiguousarray(arr)
         self.dir.mkdir(parents=True, exist_ok=True)
-        with h5py.File(self.path, "a") as f:
+        with self._open("a") as f:
             if "VTKHDF" not in f:
+                f.attrs["first_snapshot"] = np.int64(index)
                 root = f.create_group("VTKHDF")
                 root.attrs["Version"] = np.array(self.VERSION, dtype=np.int64)
                 kind = "UnstructuredGrid"
@@ -403,8 +407,12 @@ class VTKHDFSeries:
                     steps.create_group(g)
             root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
             nsteps = int(steps.attrs["NSteps"])
-            if int(index) != nsteps:
-                raise ValueError(f"{self.path} holds {nsteps} steps: step {index} cannot follow")
+            first = int(f.attrs.get("first_snapshot", 0))
+            if int(index) != first + nsteps:
+                raise ValueError(
+                    f"{self.path} holds snapshots {first} to {first + nsteps - 1}: "
+                    f"snapshot {index} cannot follow"
+                )
             have = set(root["PointData"])
             if nsteps and have != set(point_data):
                 raise ValueError(
@@ -437,15 +445,15 @@ class VTKHDFSeries:
         return self.path
 
     def truncate(self, count: int) -> None:
-        """Keep the first ``count`` steps; later writes follow them."""
-        import h5py
-
+        """Keep the snapshots with index < ``count``; later writes follow them."""
         if not self.path.exists():
             return
-        with h5py.File(self.path, "a") as f:
+        with self._open("a") as f:
             root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
             nsteps = int(steps.attrs["NSteps"])
-            keep = max(0, min(int(count), nsteps))
+            keep = max(0, min(int(count) - int(f.attrs.get("first_snapshot", 0)), nsteps))
+            if keep == 0:
+                f.attrs["first_snapshot"] = np.int64(count)  # empty: it starts afresh there
             if keep == nsteps:
                 return
             npts = root["NumberOfPoints"][:keep]
@@ -462,6 +470,27 @@ class VTKHDFSeries:
             for ds in steps["PointDataOffsets"].values():
                 ds.resize(keep, axis=0)
             steps.attrs["NSteps"] = np.int64(keep)
+
+
+def _open_vtkhdf(path: Path, mode: str):
+    """A VTKHDF series opened with h5py; a damaged one raises SimulationError naming it."""
+    import h5py
+
+    from rigidsph.io.errors import SimulationError
+
+    try:
+        f = h5py.File(path, mode)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise SimulationError(
+            f"{path} cannot be read ({exc}); move it away to go on: a resumed run then "
+            f"writes its later snapshots into a new {path.name}"
+        ) from None
+    if mode != "r" or "VTKHDF/Steps" in f:
+        return f
+    f.close()
+    raise SimulationError(f"{path} is not a VTKHDF time series (no VTKHDF/Steps group)")
 
 
 def snapshot_writer(
@@ -502,9 +531,7 @@ def read_snapshot(path: str | os.PathLike, step: int | None = None) -> SnapshotD
 
 
 def _read_vtkhdf_step(path: Path, step: int | None) -> SnapshotData:
-    import h5py
-
-    with h5py.File(path, "r") as f:
+    with _open_vtkhdf(path, "r") as f:
         root, steps = f["VTKHDF"], f["VTKHDF/Steps"]
         nsteps = int(steps.attrs["NSteps"])
         k = nsteps - 1 if step is None else int(step)
@@ -527,9 +554,7 @@ def _read_vtkhdf_step(path: Path, step: int | None) -> SnapshotData:
 
 def vtkhdf_times(path: str | os.PathLike) -> list[float]:
     """The times of the steps of a VTKHDF series, in step order."""
-    import h5py
-
-    with h5py.File(path, "r") as f:
+    with _open_vtkhdf(Path(path), "r") as f:
         steps = f["VTKHDF/Steps"]
         return [float(t) for t in steps["Values"][: int(steps.attrs["NSteps"])]]
 
