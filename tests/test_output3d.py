@@ -342,7 +342,8 @@ def test_resume_after_the_series_went_past_the_checkpoint(vtkhdf_run, tmp_path_f
 # -------------------------------------------------------------------------------- plots
 def test_plots_of_a_3d_run(vtkhdf_run, capsys):
     """`rigidsph plot` on a 3-D run without bodies: no body plots; pressure and speed as two
-    plane sections (the duct's cross-section y–z, then x–y) with units and a colour bar."""
+    plane sections (the duct's cross-section y–z, then x–y) with units and a colour bar, the
+    markers a spacing wide."""
     assert cli.main(["plot", str(vtkhdf_run)]) == 0
     assert sorted(p.name for p in (vtkhdf_run / "plots").iterdir()) == [
         "pressure_last.png",
@@ -354,12 +355,18 @@ def test_plots_of_a_3d_run(vtkhdf_run, capsys):
         axes = fig.get_axes()
         assert len(axes) == 3  # two sections and the colour bar
         assert [(a.get_xlabel(), a.get_ylabel()) for a in axes[:2]] == [
-            ("y [m]", "z [m]"),
-            ("x [m]", "y [m]"),
+            ("y [mm]", "z [mm]"),  # mm: the duct is 0.8 mm wide
+            ("x [mm]", "y [mm]"),
         ]
         assert axes[2].get_ylabel() in ("pressure [Pa]", "|velocity| [m/s]"), name
         assert "x = " in axes[0].get_title() and "z = " in axes[1].get_title()
         assert "t = 0.025 s" in fig._suptitle.get_text()
+        for ax in axes[:2]:
+            fluid = ax.collections[1]
+            assert len(fluid.get_offsets()) == 64  # one layer of 8 × 8
+            w = ax.get_window_extent().width * 72 / fig.dpi  # the axes' width in points
+            lo, hi = ax.get_xlim()
+            assert fluid.get_sizes()[0] == pytest.approx((w * 0.1 / (hi - lo)) ** 2)
 
 
 def test_section_choice():

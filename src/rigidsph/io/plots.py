@@ -439,7 +439,8 @@ def _sections_figure(pts, pdata, values, fluid, time, field, case):
     """A 3-D snapshot as two plane sections side by side, each the particles of a slab one
     spacing thick (:func:`section_mask`) through the middle of the domain: the cross-section
     normal to the mean flow (:func:`flow_axis`; a duct along x: the y–z plane at mid-x) and the
-    plane along it (x–y at mid-z), on one colour scale."""
+    plane along it (x–y at mid-z), on one colour scale. Lengths in mm where the domain is
+    smaller than 0.1 m, else in m."""
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
@@ -453,6 +454,7 @@ def _sections_figure(pts, pdata, values, fluid, time, field, case):
     dx = ((case or {}).get("resolution") or {}).get("dx")
     if not dx:
         dx = float(np.prod(ext) / max(1, int(fluid.sum()))) ** (1.0 / 3.0)
+    unit, scale = ("mm", 1e3) if ext.max() < 0.1 else ("m", 1.0)
     planes = section_planes(flow_axis(pdata, fluid, case))
     ratios = [float(np.clip(ext[h] / ext[v], 0.2, 5.0)) for h, v, _ in planes]
     height = 4.2
@@ -462,26 +464,37 @@ def _sections_figure(pts, pdata, values, fluid, time, field, case):
     masks = [section_mask(pts, nrm, fluid, dx, 0.5 * (lo[nrm] + hi[nrm])) for *_, nrm in planes]
     shown = np.concatenate([values[m & fluid] for m, _ in masks])
     norm = Normalize(*(float(shown.min()), float(shown.max())) if shown.size else (0.0, 1.0))
-    sc = None
-    for ax, (h, v, nrm), (mask, c), ratio in zip(axes, planes, masks, ratios, strict=True):
+    drawn = []
+    for ax, (h, v, nrm), (mask, c) in zip(axes, planes, masks, strict=True):
         f, b = mask & fluid, mask & ~fluid
-        n_across = max(1.0, ext[h] / dx)
-        panel_pts = 72.0 * (width - 1.6) * ratio / sum(ratios) * 0.85
-        size = float(np.clip((panel_pts / n_across) ** 2, 0.05, 60.0))
-        if b.any():
-            ax.scatter(pts[b, h], pts[b, v], s=size * 0.5, c="0.5", marker=".", lw=0)
+        solid = ax.scatter(scale * pts[b, h], scale * pts[b, v], c="0.5", marker=".", lw=0)
         sc = ax.scatter(
-            pts[f, h], pts[f, v], s=size, c=values[f], cmap="viridis", norm=norm, marker="s", lw=0
+            scale * pts[f, h],
+            scale * pts[f, v],
+            c=values[f],
+            cmap="viridis",
+            norm=norm,
+            marker="s",
+            lw=0,
         )
-        ax.set_xlim(lo[h], hi[h])
-        ax.set_ylim(lo[v], hi[v])
+        drawn.append((ax, h, solid, sc))
+        ax.set_xlim(scale * lo[h], scale * hi[h])
+        ax.set_ylim(scale * lo[v], scale * hi[v])
         ax.set_aspect("equal")
-        ax.xaxis.set_major_locator(MaxNLocator(3, steps=[1, 2, 5, 10]))
+        ax.xaxis.set_major_locator(MaxNLocator(4, steps=[1, 2, 5, 10]))
         ax.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 5, 10]))
-        ax.set_xlabel(f"{AXES[h]} [m]")
-        ax.set_ylabel(f"{AXES[v]} [m]")
-        ax.set_title(f"{AXES[h]}–{AXES[v]} plane at {AXES[nrm]} = {c:.4g} m", fontsize="medium")
+        ax.set_xlabel(f"{AXES[h]} [{unit}]")
+        ax.set_ylabel(f"{AXES[v]} [{unit}]")
+        where = f"{AXES[nrm]} = {scale * c:.4g} {unit}"
+        ax.set_title(f"{AXES[h]}–{AXES[v]} plane at {where}", fontsize="medium")
     fig.colorbar(sc, ax=list(axes), label=FIELD_LABELS.get(field, f"{field} [–]"), shrink=0.9)
     label = "|velocity|" if field == "speed" else field
     fig.suptitle(f"{label} at t = {time:.4g} s" if time is not None else label)
+    # markers a spacing wide, from the axes' width once the layout is done
+    fig.draw_without_rendering()
+    for ax, h, solid, sc in drawn:
+        width_pts = ax.get_window_extent().width * 72.0 / fig.dpi
+        size = float(np.clip((width_pts * dx / ext[h]) ** 2, 0.05, 2500.0))
+        sc.set_sizes([size])
+        solid.set_sizes([0.5 * size])
     return fig
