@@ -23,8 +23,8 @@ first layer, and the start-up pipe flow with those ghosts diverged within ten st
   trimesh): every face split into n² equal triangles (about one per dx²), a particle at the
   centroid of each with its area (Σ ds = the mesh's area exactly) and the face's normal. The
   signed distance is exact (the nearest point on the faces, the sign from the angle-weighted
-  pseudo-normal of the nearest feature, Bærentzen & Aanæs 2005) up to ``cutoff`` from the surface
-  and ±cutoff beyond it (the sign from the winding number); a Numba kernel with a uniform grid
+  pseudo-normal of the nearest feature, Bærentzen & Aanæs 2005) up to a cutoff (1.5 dx) from the
+  surface and ±cutoff beyond it (the sign from the winding number); a Numba kernel with a uniform grid
   of the faces evaluates it.
 """
 
@@ -500,8 +500,9 @@ class _MeshDistance:
         lo = v.min(axis=0) - self.cutoff
         hi = v.max(axis=0) + self.cutoff
         ext = hi - lo
-        # cells about a cutoff wide, at most ~2e6 of them
-        cell = max(self.cutoff, float(np.prod(ext) / 2e6) ** (1.0 / 3.0))
+        # cells a third of the cutoff wide (a point tests the faces within about 1.6 cutoffs),
+        # at most ~2e6 of them
+        cell = max(self.cutoff / 3.0, float(np.prod(ext) / 2e6) ** (1.0 / 3.0))
         self.dims = np.maximum(np.ceil(ext / cell).astype(np.int64), 1)
         self.lo = lo
         self.inv_cell = 1.0 / cell
@@ -553,8 +554,9 @@ def mesh_surface(
 
     Every face is split into n² equal triangles (:func:`_face_samples`, about one per dx²); a
     particle sits at the centroid of each with its area (Σ ds = the mesh's area exactly) and the
-    face's normal. Signed distance exact within ``cutoff`` (default 3 dx: build_particles needs
-    only a lower bound beyond that), ±cutoff beyond it.
+    face's normal. Signed distance exact within ``cutoff`` and ±cutoff beyond it; the default
+    1.5 dx covers what build_particles needs exactly (the clearance dx/2, the cells cut by a
+    surface within √3/2 dx, the jitter's reach); beyond it a lower bound serves.
     """
     dx = _check_dx(dx)
     sgn = _fluid_sign(fluid_side)
@@ -564,7 +566,7 @@ def mesh_surface(
         v0, f0 = mesh.vertices, mesh.faces
     v0 = np.asarray(v0, dtype=np.float64)
     f0 = np.asarray(f0, dtype=np.int64)
-    dist = _MeshDistance(v0, f0, 3.0 * dx if cutoff is None else cutoff)
+    dist = _MeshDistance(v0, f0, 1.5 * dx if cutoff is None else cutoff)
     x, nout, area = _face_samples(v0, f0, dx)
 
     def sd(p: np.ndarray) -> np.ndarray:
@@ -576,10 +578,11 @@ def mesh_surface(
         an edge where the solid is convex, where the offsets of two faces overlap, or past the
         medial axis of a thin part) is left out."""
         pts, vol = [], []
+        deep = _MeshDistance(v0, f0, (layers + 1) * gdx)  # exact to the deepest layer
         for k in range(1, layers + 1):
             depth = (k - 0.5) * gdx
             q = x - sgn * depth * nout
-            dq = sd(q)
+            dq = sgn * deep(q)
             keep = (dq < 0.0) & (np.abs(dq + depth) <= 0.5 * gdx)
             pts.append(q[keep])
             vol.append(area[keep] * gdx)
