@@ -4,6 +4,8 @@ flow in a circular pipe"), and one run of a fixed rod in a channel.
     python validation/pipe3d.py              # 10, 20, 40 across, both boundaries -> docs/validation/
     python validation/pipe3d.py --quick      # 10 and 20 across, single layer -> runs/pipe3d_quick/
     python validation/pipe3d.py --rod        # the rod case only (a cylinder with fluid outside)
+    python validation/pipe3d.py --boundary single_layer & python validation/pipe3d.py \
+        --boundary static_ghost; python validation/pipe3d.py --merge   # the full study in two
 
 The bundled ``pipe`` case (a [[surfaces]] cylinder of radius R = 0.5 mm along x, fluid inside,
 periodic in x, no box walls; F = 2e-4 m/s², ν = 1e-6 m²/s) at n = 10, 20 and 40 particles
@@ -16,8 +18,8 @@ Reference (:func:`pipe_u`): u(r, t) = F R²/(4ν) (1 − r²/R²) − Σ_n 2 F R
 J0(λ_n r/R) exp(−λ_n² ν t/R²), λ_n the zeros of J0, 200 terms (:func:`check_series` verifies it
 numerically: it is 0 at t = 0 and satisfies u_t = ν (u_rr + u_r/r) + F).
 
-Writes ``pipe3d_results.json`` into the output folder and prints a Markdown table. One Numba
-thread. The module is import-safe: tests/test_surfaces.py uses its exact solution and runner.
+Writes ``pipe3d_results.json`` (and ``pipe3d_<boundary>.json`` per boundary, as the runs
+finish) into the output folder and prints a Markdown table. One Numba thread. The module is import-safe: tests/test_surfaces.py uses its exact solution and runner.
 """
 
 from __future__ import annotations
@@ -151,11 +153,12 @@ def run_pipe(n_across: int, boundary: str = "single_layer", times=TIMES) -> dict
     return out
 
 
-def run_rod(end: float = 0.2) -> dict:
-    """A fixed rod (a cylinder along z, fluid outside, R = 0.2 mm) in a channel between walls
-    at y = 0 and 1 mm, periodic in x (1 mm) and z, the fluid driven along x by F = 2e-4 m/s²
-    (the bundled pipe's fluid), 20 particles across the channel, to ``end``: the flow rate, the
-    largest speed and whether the fluid stayed out of the rod."""
+def run_rod(end: float = 0.25) -> dict:
+    """A fixed rod (a cylinder along z, fluid outside, R = 0.2 mm) spanning a channel from wall
+    to wall: walls at y = 0, 1 mm and at z = 0, 0.4 mm (where the rod meets them), periodic in x
+    (1 mm), the fluid driven along x by F = 2e-4 m/s² (the bundled pipe's fluid), 20 particles
+    across the channel, to ``end``: the mean and largest speed, the cross-stream speed at the
+    walls the rod meets, and the fluid's clearance from the rod."""
     import numba
 
     from rigidsph.io.case import Case
@@ -168,7 +171,7 @@ def run_rod(end: float = 0.2) -> dict:
         "domain": {
             "lower": [0.0, 0.0, 0.0],
             "upper": [1e-3, 1e-3, 4e-4],
-            "periodic": [True, False, True],
+            "periodic": [True, False, False],
         },
         "surfaces": [
             {
@@ -203,34 +206,63 @@ def run_rod(end: float = 0.2) -> dict:
     x = s.x[:nf]
     rr = np.hypot(x[:, 0] - 5e-4, x[:, 1] - 5e-4)
     vol = s.mass[:nf] / s.rho[:nf]
+    speed = np.linalg.norm(s.v[:nf], axis=1)
     out.update(
         t=sim.t,
         steps=sim.step_count,
         wall_s=time.perf_counter() - t0,
         mean_u=float(np.sum(vol * s.v[:nf, 0]) / np.sum(vol)),
-        max_speed=float(np.linalg.norm(s.v[:nf], axis=1).max()),
+        max_speed=float(speed.max()),
+        max_abs_w=float(np.abs(s.v[:nf, 2]).max()),
         min_clearance_over_dx=float((rr.min() - 2e-4) / 5e-5),
+        z_range=[float(x[:, 2].min()), float(x[:, 2].max())],
     )
     return out
 
 
-def study(quick: bool, log=print) -> dict:
+def study(quick: bool, boundaries=None, out: Path | None = None, log=print) -> dict:
+    """The series of the module docstring; with ``out``, each boundary's runs are written to
+    ``out/pipe3d_<boundary>.json`` as they finish (so that two boundaries can run in two
+    processes and :func:`merge` joins them)."""
     ns = (10, 20) if quick else (10, 20, 40)
-    bnds = ("single_layer",) if quick else ("single_layer", "static_ghost")
-    res = {"series_check": check_series(), "runs": []}
+    bnds = boundaries or (("single_layer",) if quick else ("single_layer", "static_ghost"))
+    res = {"series_check": check_series(), "runs": [], "orders": {}}
     log(f"series check: {res['series_check']}")
     for b in bnds:
+        runs = []
         for n in ns:
             o = run_pipe(n, b)
-            res["runs"].append(o)
+            runs.append(o)
             errs = ", ".join(f"{e:.3g}" for e in o["linf_over_peak"])
             log(f"{b} {n} across: {errs}  ({o['steps']} steps, {o['wall_s']:.1f} s)")
+            if out is not None:
+                part = {"runs": runs, **_meta()}
+                (out / f"pipe3d_{b}.json").write_text(json.dumps(part, indent=1) + "\n")
+        res["runs"] += runs
+    return _orders(res)
+
+
+def _orders(res: dict) -> dict:
+    res["orders"] = {}
+    for b in dict.fromkeys(o["boundary"] for o in res["runs"]):
         runs = [o for o in res["runs"] if o["boundary"] == b]
-        res.setdefault("orders", {})[b] = [
+        res["orders"][b] = [
             observed_order([o["linf_over_peak"][k] for o in runs], [o["n_across"] for o in runs])
             for k in range(len(TIMES))
         ]
     return res
+
+
+def merge(out: Path) -> dict:
+    """pipe3d_results.json from the per-boundary files of :func:`study` in ``out``."""
+    res = {"series_check": check_series(), "runs": [], "commits": []}
+    for b in ("single_layer", "static_ghost"):
+        f = out / f"pipe3d_{b}.json"
+        if f.is_file():
+            part = json.loads(f.read_text())
+            res["runs"] += part["runs"]
+            res["commits"].append(f"{b}: {part.get('commit', '')} ({part.get('date', '')})")
+    return _orders(res)
 
 
 def markdown(res: dict) -> str:
@@ -264,21 +296,33 @@ def _commit() -> str:
         return ""
 
 
+def _meta() -> dict:
+    return {"commit": _commit(), "python": platform.python_version(), "date": time.strftime("%F")}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="10 and 20 across, single layer only")
     p.add_argument("--rod", action="store_true", help="only the fixed-rod run")
+    p.add_argument(
+        "--boundary",
+        choices=("single_layer", "static_ghost"),
+        help="only this boundary's series (run the two in two processes, then --merge)",
+    )
+    p.add_argument("--merge", action="store_true", help="join the per-boundary results")
     p.add_argument("--out", type=Path, help="output folder (default: docs/validation/)")
     a = p.parse_args(argv)
     out = a.out or (QUICK_OUT if a.quick else DOCS)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"commit": _commit(), "python": platform.python_version(), "date": time.strftime("%F")}
     if a.rod:
-        res = {"rod": run_rod(), **meta}
+        res = {"rod": run_rod(), **_meta()}
         print(json.dumps({k: v for k, v in res["rod"].items() if k != "case"}, indent=1))
         (out / "rod3d_results.json").write_text(json.dumps(res, indent=1) + "\n")
         return 0
-    res = study(a.quick) | meta
+    if a.merge:
+        res = merge(out)
+    else:
+        res = study(a.quick, (a.boundary,) if a.boundary else None, out) | _meta()
     (out / "pipe3d_results.json").write_text(json.dumps(res, indent=1) + "\n")
     print(markdown(res))
     return 0
