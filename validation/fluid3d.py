@@ -577,10 +577,12 @@ SECTIONS = ("tank", "plates", "duct", "beltrami", "noise")
 def _sizes(quick: bool) -> dict:
     return {
         "tank": (10, 15) if quick else (10, 15, 20),
+        "tank_ghost": (10, 15),  # the baseline at 20³ (17 576 particles) would cost ~10 min
         "plates": (10, 20) if quick else (10, 20, 40),
         "duct": (10, 20) if quick else (10, 20, 40),
+        "duct_ghost": (10, 20),  # the baseline at 40 (19 000 particles) would cost ~15 min
         "beltrami": (12, 16) if quick else (16, 24, 32),
-        "noise_beltrami": 16,
+        "noise_beltrami": (12,) if quick else (12, 16),
         "noise_duct": 10 if quick else 20,
     }
 
@@ -596,7 +598,7 @@ def study(quick: bool, only: set[str] | None, log=print) -> dict:
     if want("tank"):
         res["tank"] = []
         for boundary in ("single_layer", "static_ghost"):
-            for n in ns["tank"]:
+            for n in ns["tank" if boundary == "single_layer" else "tank_ghost"]:
                 o = run_tank(n, boundary)
                 res["tank"].append(o)
                 f = o.get("final", {})
@@ -624,7 +626,7 @@ def study(quick: bool, only: set[str] | None, log=print) -> dict:
     if want("duct"):
         res["duct"] = []
         for boundary in ("single_layer", "static_ghost"):
-            for n in ns["duct"]:
+            for n in ns["duct" if boundary == "single_layer" else "duct_ghost"]:
                 o = run_duct(n, boundary, keep_profiles=(n == 20))
                 res["duct"].append(o)
                 log(
@@ -647,7 +649,8 @@ def study(quick: bool, only: set[str] | None, log=print) -> dict:
             )
     if want("noise"):
         res["noise"] = []
-        for case, n in (("beltrami", ns["noise_beltrami"]), ("duct", ns["noise_duct"])):
+        cases = [("beltrami", n) for n in ns["noise_beltrami"]] + [("duct", ns["noise_duct"])]
+        for case, n in cases:
             pair = {}
             for mc in (True, False):
                 if case == "beltrami":
