@@ -23,9 +23,9 @@ Conventions of ``case.resolved``:
 
 * numbers are ``float`` (``int`` for integer keys), vectors are lists of ``dimension`` floats,
   expressions are strings;
-* ``curves`` and ``bodies`` are lists (possibly empty); each curve holds only the keys of its
-  ``type`` and each body only the size key of its ``shape`` (``radius``, ``semi_axes`` or
-  ``vertices``);
+* ``curves``, ``surfaces`` and ``bodies`` are lists (possibly empty); each curve and surface
+  holds only the keys of its ``type`` (a mesh's ``file`` as an absolute path) and each body
+  only the size key of its ``shape`` (``radius``, ``semi_axes`` or ``vertices``);
 * keys that do not apply are ``None``: ``density`` of a fixed body given without one,
   ``prescribed_velocity`` / ``prescribed_angular_velocity`` of a body that is not prescribed, and
   ``reference`` when the case has none. When a dict is read (``from_dict``), ``None`` means

@@ -10,7 +10,7 @@ on the fluid side, that cuts the fluid lattice (physics.geometry.build_particles
 Ghost layer k (k = 1..layers) lies at depth (k − ½)dx behind the surface and fills the band
 (k − 1)dx..k·dx, as the box walls' ghosts continue the lattice (½, 3/2, 5/2 dx behind a wall):
 layers at depths k·dx, the 2-D curves' rule, leave a band 1.5 dx wide between the fluid and the
-first layer, and the start-up pipe flow with those ghosts diverged within ten steps.
+first layer, and with them the start-up pipe flow diverges within ten steps (docs/method.md).
 
 * :func:`cylinder_surface` — a circular cylinder along x, y or z spanning the box along its axis:
   rings at the lattice's axial positions lower + (i + ½)dx, N_θ = max(round(2πR/dx), 8) equally
@@ -23,9 +23,9 @@ first layer, and the start-up pipe flow with those ghosts diverged within ten st
   trimesh): every face split into n² equal triangles (about one per dx²), a particle at the
   centroid of each with its area (Σ ds = the mesh's area exactly) and the face's normal. The
   signed distance is exact (the nearest point on the faces, the sign from the angle-weighted
-  pseudo-normal of the nearest feature, Bærentzen & Aanæs 2005) up to a cutoff (1.5 dx) from the
-  surface and ±cutoff beyond it (the sign from the winding number); a Numba kernel with a uniform grid
-  of the faces evaluates it.
+  pseudo-normal of the nearest feature, Bærentzen & Aanæs 2005) up to a cutoff (1.5 dx) from
+  the surface and ±cutoff beyond it (the sign from the winding number); a Numba kernel over a
+  uniform grid of the faces evaluates it.
 """
 
 from __future__ import annotations
