@@ -247,6 +247,224 @@ def correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag)
 
 
 @njit(cache=True, inline="always")
+def correction_row_3d(i, start, nbr, dx, fw, ir2, vol, want_bhat, g, rhs, B, Bhat, flag):
+    """`correction_row` in 3-D with every moment and B_i in registers; the 6×6 system of
+    B̂_i is assembled in ``g``, ``rhs`` (6×6 and 6, per-block scratch) and solved by
+    `_solve_inplace`. The moments M = −Σ ωF xx (6), Q = Σ ωF/r² xxx and T = Σ ωF xxx (10
+    each), A1 = Σ ωF/r² xxxx (15; component order of tensors.symmetric_tables(3)) are
+    formed as products of the same factors in the same order as the table-driven loop, each
+    monomial from the one of its leading indices (ω F x, then ω F x x, ...), and the system
+    is that loop's, written out: the same bits as `correction_row_tables`
+    (tests/test_kernels3d.py)."""
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    qxxx = qxxy = qxxz = qxyy = qxyz = qxzz = qyyy = qyyz = qyzz = qzzz = 0.0
+    txxx = txxy = txxz = txyy = txyz = txzz = tyyy = tyyz = tyzz = tzzz = 0.0
+    axxxx = axxxy = axxxz = axxyy = axxyz = axxzz = axyyy = axyyz = axyzz = axzzz = 0.0
+    ayyyy = ayyyz = ayyzz = ayzzz = azzzz = 0.0
+    for p in pair_range(start, i):
+        x = dx[p, 0]
+        y = dx[p, 1]
+        z = dx[p, 2]
+        c = vol[as_index(nbr[p])] * fw[p]
+        cx = c * x
+        cy = c * y
+        cz = c * z
+        m00 -= cx * x
+        m01 -= cx * y
+        m02 -= cx * z
+        m11 -= cy * y
+        m12 -= cy * z
+        m22 -= cz * z
+        if want_bhat:
+            ci = c * ir2[p]
+            xx = x * x
+            xy = x * y
+            xz = x * z
+            yy = y * y
+            yz = y * z
+            zz = z * z
+            k = xx * x
+            qxxx += ci * k
+            txxx += c * k
+            k = xx * y
+            qxxy += ci * k
+            txxy += c * k
+            k = xx * z
+            qxxz += ci * k
+            txxz += c * k
+            k = xy * y
+            qxyy += ci * k
+            txyy += c * k
+            k = xy * z
+            qxyz += ci * k
+            txyz += c * k
+            k = xz * z
+            qxzz += ci * k
+            txzz += c * k
+            k = yy * y
+            qyyy += ci * k
+            tyyy += c * k
+            k = yy * z
+            qyyz += ci * k
+            tyyz += c * k
+            k = yz * z
+            qyzz += ci * k
+            tyzz += c * k
+            k = zz * z
+            qzzz += ci * k
+            tzzz += c * k
+            ux = ci * x
+            uy = ci * y
+            uz = ci * z
+            uxx = ux * x
+            uxy = ux * y
+            uxz = ux * z
+            uyy = uy * y
+            uyz = uy * z
+            uzz = uz * z
+            uxxx = uxx * x
+            uxxy = uxx * y
+            uxxz = uxx * z
+            uxyy = uxy * y
+            uxyz = uxy * z
+            uxzz = uxz * z
+            uyyy = uyy * y
+            uyyz = uyy * z
+            uyzz = uyz * z
+            uzzz = uzz * z
+            axxxx += uxxx * x
+            axxxy += uxxx * y
+            axxxz += uxxx * z
+            axxyy += uxxy * y
+            axxyz += uxxy * z
+            axxzz += uxxz * z
+            axyyy += uxyy * y
+            axyyz += uxyy * z
+            axyzz += uxyz * z
+            axzzz += uxzz * z
+            ayyyy += uyyy * y
+            ayyyz += uyyy * z
+            ayyzz += uyyz * z
+            ayzzz += uyzz * z
+            azzzz += uzzz * z
+    # B_i = M⁻¹ (`_invert_sym`, d = 3, with M symmetric)
+    c00 = m11 * m22 - m12 * m12
+    c01 = m12 * m02 - m01 * m22
+    c02 = m01 * m12 - m11 * m02
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    f = 0
+    if abs(det) > SINGULAR_DET:
+        inv = 1.0 / det
+        b00 = c00 * inv
+        b10 = c01 * inv
+        b20 = c02 * inv
+        b01 = (m02 * m12 - m01 * m22) * inv
+        b11 = (m00 * m22 - m02 * m02) * inv
+        b21 = (m01 * m02 - m00 * m12) * inv
+        b02 = (m01 * m12 - m02 * m11) * inv
+        b12 = (m02 * m01 - m00 * m12) * inv
+        b22 = (m00 * m11 - m01 * m01) * inv
+    else:
+        f |= FLAG_B
+        b00 = b11 = b22 = 1.0
+        b01 = b02 = b10 = b12 = b20 = b21 = 0.0
+    B[i, 0, 0] = b00
+    B[i, 0, 1] = b01
+    B[i, 0, 2] = b02
+    B[i, 1, 0] = b10
+    B[i, 1, 1] = b11
+    B[i, 1, 2] = b12
+    B[i, 2, 0] = b20
+    B[i, 2, 1] = b21
+    B[i, 2, 2] = b22
+    if want_bhat:
+        # v[s, f] = Σ_e Q_(s e) B_(e f) for s = (0,0), (0,1), (0,2), (1,1), (1,2), (2,2)
+        v00 = 0.0 + qxxx * b00 + qxxy * b10 + qxxz * b20
+        v01 = 0.0 + qxxx * b01 + qxxy * b11 + qxxz * b21
+        v02 = 0.0 + qxxx * b02 + qxxy * b12 + qxxz * b22
+        v10 = 0.0 + qxxy * b00 + qxyy * b10 + qxyz * b20
+        v11 = 0.0 + qxxy * b01 + qxyy * b11 + qxyz * b21
+        v12 = 0.0 + qxxy * b02 + qxyy * b12 + qxyz * b22
+        v20 = 0.0 + qxxz * b00 + qxyz * b10 + qxzz * b20
+        v21 = 0.0 + qxxz * b01 + qxyz * b11 + qxzz * b21
+        v22 = 0.0 + qxxz * b02 + qxyz * b12 + qxzz * b22
+        v30 = 0.0 + qxyy * b00 + qyyy * b10 + qyyz * b20
+        v31 = 0.0 + qxyy * b01 + qyyy * b11 + qyyz * b21
+        v32 = 0.0 + qxyy * b02 + qyyy * b12 + qyyz * b22
+        v40 = 0.0 + qxyz * b00 + qyyz * b10 + qyzz * b20
+        v41 = 0.0 + qxyz * b01 + qyyz * b11 + qyzz * b21
+        v42 = 0.0 + qxyz * b02 + qyyz * b12 + qyzz * b22
+        v50 = 0.0 + qxzz * b00 + qyzz * b10 + qzzz * b20
+        v51 = 0.0 + qxzz * b01 + qyzz * b11 + qzzz * b21
+        v52 = 0.0 + qxzz * b02 + qyzz * b12 + qzzz * b22
+        # row (c, d), column s = (a, b): mult_s (A1_(ab cd) + Σ_f v[s, f] T_(f cd)); rhs −δ_cd
+        g[0, 0] = axxxx + v00 * txxx + v01 * txxy + v02 * txxz
+        g[0, 1] = 2.0 * (axxxy + v10 * txxx + v11 * txxy + v12 * txxz)
+        g[0, 2] = 2.0 * (axxxz + v20 * txxx + v21 * txxy + v22 * txxz)
+        g[0, 3] = axxyy + v30 * txxx + v31 * txxy + v32 * txxz
+        g[0, 4] = 2.0 * (axxyz + v40 * txxx + v41 * txxy + v42 * txxz)
+        g[0, 5] = axxzz + v50 * txxx + v51 * txxy + v52 * txxz
+        rhs[0] = -1.0
+        g[1, 0] = axxxy + v00 * txxy + v01 * txyy + v02 * txyz
+        g[1, 1] = 2.0 * (axxyy + v10 * txxy + v11 * txyy + v12 * txyz)
+        g[1, 2] = 2.0 * (axxyz + v20 * txxy + v21 * txyy + v22 * txyz)
+        g[1, 3] = axyyy + v30 * txxy + v31 * txyy + v32 * txyz
+        g[1, 4] = 2.0 * (axyyz + v40 * txxy + v41 * txyy + v42 * txyz)
+        g[1, 5] = axyzz + v50 * txxy + v51 * txyy + v52 * txyz
+        rhs[1] = 0.0
+        g[2, 0] = axxxz + v00 * txxz + v01 * txyz + v02 * txzz
+        g[2, 1] = 2.0 * (axxyz + v10 * txxz + v11 * txyz + v12 * txzz)
+        g[2, 2] = 2.0 * (axxzz + v20 * txxz + v21 * txyz + v22 * txzz)
+        g[2, 3] = axyyz + v30 * txxz + v31 * txyz + v32 * txzz
+        g[2, 4] = 2.0 * (axyzz + v40 * txxz + v41 * txyz + v42 * txzz)
+        g[2, 5] = axzzz + v50 * txxz + v51 * txyz + v52 * txzz
+        rhs[2] = 0.0
+        g[3, 0] = axxyy + v00 * txyy + v01 * tyyy + v02 * tyyz
+        g[3, 1] = 2.0 * (axyyy + v10 * txyy + v11 * tyyy + v12 * tyyz)
+        g[3, 2] = 2.0 * (axyyz + v20 * txyy + v21 * tyyy + v22 * tyyz)
+        g[3, 3] = ayyyy + v30 * txyy + v31 * tyyy + v32 * tyyz
+        g[3, 4] = 2.0 * (ayyyz + v40 * txyy + v41 * tyyy + v42 * tyyz)
+        g[3, 5] = ayyzz + v50 * txyy + v51 * tyyy + v52 * tyyz
+        rhs[3] = -1.0
+        g[4, 0] = axxyz + v00 * txyz + v01 * tyyz + v02 * tyzz
+        g[4, 1] = 2.0 * (axyyz + v10 * txyz + v11 * tyyz + v12 * tyzz)
+        g[4, 2] = 2.0 * (axyzz + v20 * txyz + v21 * tyyz + v22 * tyzz)
+        g[4, 3] = ayyyz + v30 * txyz + v31 * tyyz + v32 * tyzz
+        g[4, 4] = 2.0 * (ayyzz + v40 * txyz + v41 * tyyz + v42 * tyzz)
+        g[4, 5] = ayzzz + v50 * txyz + v51 * tyyz + v52 * tyzz
+        rhs[4] = 0.0
+        g[5, 0] = axxzz + v00 * txzz + v01 * tyzz + v02 * tzzz
+        g[5, 1] = 2.0 * (axyzz + v10 * txzz + v11 * tyzz + v12 * tzzz)
+        g[5, 2] = 2.0 * (axzzz + v20 * txzz + v21 * tyzz + v22 * tzzz)
+        g[5, 3] = ayyzz + v30 * txzz + v31 * tyzz + v32 * tzzz
+        g[5, 4] = 2.0 * (ayzzz + v40 * txzz + v41 * tyzz + v42 * tzzz)
+        g[5, 5] = azzzz + v50 * txzz + v51 * tyzz + v52 * tzzz
+        rhs[5] = -1.0
+        # |A_abcd| ≤ Σ ω |W'| r = tr M: the size A has when nothing cancels
+        if _solve_inplace(g, rhs, 6, 0.0 + m00 + m11 + m22):
+            x00 = rhs[0]
+            x01 = rhs[1]
+            x02 = rhs[2]
+            x11 = rhs[3]
+            x12 = rhs[4]
+            x22 = rhs[5]
+        else:
+            f |= FLAG_BHAT
+            x00 = x11 = x22 = 1.0
+            x01 = x02 = x12 = 0.0
+        Bhat[i, 0, 0] = x00
+        Bhat[i, 0, 1] = x01
+        Bhat[i, 0, 2] = x02
+        Bhat[i, 1, 0] = x01
+        Bhat[i, 1, 1] = x11
+        Bhat[i, 1, 2] = x12
+        Bhat[i, 2, 0] = x02
+        Bhat[i, 2, 1] = x12
+        Bhat[i, 2, 2] = x22
+    flag[i] = f
+
+
+@njit(cache=True, inline="always")
 def _accumulate_generic(i, start, nbr, dx, fw, ir2, vol, want_bhat, idx3, idx4, e, m, q3, t3, a4):
     """Moments of particle i's pairs in any dimension (table-driven; used for 3-D)."""
     d = dx.shape[1]
@@ -296,11 +514,13 @@ def correction_scratch(d, tables):
 @njit(cache=True, inline="always")
 def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):
     """B_i and (if want_bhat) B̂_i of one particle from one neighbour loop (M3, M5);
-    ``tables`` = tensors.symmetric_tables(d) as one tuple. In 2-D the row is computed in
-    registers by `correction_row_2d` (same bits); other dimensions use the tables and the
-    per-block ``scratch``."""
+    ``tables`` = tensors.symmetric_tables(d) as one tuple. In 2-D and 3-D the moments are
+    summed in registers by `correction_row_2d` and `correction_row_3d` (same bits); 1-D uses
+    the tables. ``scratch``: `correction_scratch`, per block."""
     if dx.shape[1] == 2:
         correction_row_2d(i, start, nbr, dx, fw, ir2, vol, want_bhat, B, Bhat, flag)
+    elif dx.shape[1] == 3:
+        correction_row_3d(i, start, nbr, dx, fw, ir2, vol, want_bhat, scratch[7], scratch[8], B, Bhat, flag)  # fmt: skip
     else:
         correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag)  # fmt: skip
 
@@ -308,8 +528,8 @@ def correction_row(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, 
 @njit(cache=True, inline="always")
 def correction_row_tables(i, start, nbr, dx, fw, ir2, vol, tables, want_bhat, scratch, B, Bhat, flag):  # fmt: skip
     """`correction_row` in any dimension, driven by the index ``tables`` with the per-block
-    ``scratch`` arrays (used for 1-D and 3-D; in 2-D it is the reference that
-    `correction_row_2d` is tested against)."""
+    ``scratch`` arrays (used for 1-D; in 2-D and 3-D it is the reference that
+    `correction_row_2d` and `correction_row_3d` are tested against)."""
     idx2, map2, mult2, idx3, map3, idx4, map4 = tables
     d = dx.shape[1]
     n2 = idx2.shape[0]

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from ..numerics.consistent import (  # noqa: F401  (pair_weights_*: the step fuses them)
@@ -42,6 +43,7 @@ from ..numerics.consistent import (  # noqa: F401  (pair_weights_*: the step fus
     contracted_bhat,
     correction_row,
     correction_row_2d,
+    correction_row_3d,
     correction_scratch,
     gradient_term,
     laplacian_term,
@@ -302,14 +304,27 @@ def correction_velocity_kernel(
     stage's `velocity_row`, whose gradient loop also forms the row's pair weights (on return
     ``fw`` holds wf and ``ir2`` holds wl, the values of `pair_weights_row`). In 2-D
     (``dimt``, compile-time) the correction row is `consistent.correction_row_2d`, all in
-    registers, so the rows need no per-block scratch and are shared out one by one (the
-    same bits as `correction_row`, which calls it)."""
+    registers, so the rows need no per-block scratch and are shared out one by one; in 3-D
+    it is `consistent.correction_row_3d`, whose 6×6 system of B̂ is solved in per-block
+    scratch (both the same bits as `correction_row`, which calls them)."""
     if len(dimt) == 2:
         for i in prange(lo, hi):
             correction_row_2d(i, start, nbr, dx, fw, ir2, vol, True, B, Bhat, flag)
             velocity_row(
                 dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out, True, vol, Bhat
             )
+        return
+    if len(dimt) == 3:
+        nblk3 = (hi - lo + BLOCK - 1) // BLOCK
+        for blk in prange(nblk3):
+            g = np.empty((6, 6))
+            rhs = np.empty(6)
+            for i in range(lo + blk * BLOCK, min(hi, lo + (blk + 1) * BLOCK)):
+                correction_row_3d(i, start, nbr, dx, fw, ir2, vol, True, g, rhs, B, Bhat, flag)
+                velocity_row(
+                    dimt, i, nf, start, nbr, dx, fw, ir2, B, v, gradv_out, lapv_out, True, vol,
+                    Bhat,
+                )  # fmt: skip
         return
     d = dx.shape[1]
     nblk = (hi - lo + BLOCK - 1) // BLOCK
