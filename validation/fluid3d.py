@@ -571,7 +571,30 @@ def run_beltrami(
 
 
 # ================================================================ the study
-SECTIONS = ("tank", "plates", "duct", "beltrami", "noise")
+SECTIONS = ("tank", "plates", "duct", "beltrami", "noise", "growth")
+DEFAULT_SECTIONS = ("tank", "plates", "duct", "beltrami", "noise")  # "growth" only when named
+
+# the tank's growing mode (``--only growth``): the 10³ tank with walls at the bottom and top
+# only (periodic in x and z: no edges, no corners), changed one key at a time
+GROWTH_BASE = {
+    "domain.periodic": [True, False, True],
+    "domain.walls": ["bottom", "top"],
+}
+GROWTH_VARIANTS = (
+    ("closed cube (six walls)", {}),
+    ("bottom and top walls, periodic x, z", GROWTH_BASE),
+    ("  time.cfl = 0.125", {**GROWTH_BASE, "time.cfl": 0.125}),
+    ("  time.cfl = 0.5", {**GROWTH_BASE, "time.cfl": 0.5}),
+    ("  numerics.jitter = 0", {**GROWTH_BASE, "numerics.jitter": 0.0}),
+    ("  numerics.shifting = false", {**GROWTH_BASE, "numerics.shifting": False}),
+    (
+        "  numerics.volume_conservation = false",
+        {**GROWTH_BASE, "numerics.volume_conservation": False},
+    ),
+    ("  fluid.viscosity = 0.1 (10 ×)", {**GROWTH_BASE, "fluid.viscosity": 0.1}),
+    ("  the 2-D tank (10², closed)", None),
+)
+GROWTH_TIMES = (0.01, 0.02, 0.03, 0.04, 0.05)
 
 
 def _sizes(quick: bool) -> dict:
@@ -588,7 +611,7 @@ def _sizes(quick: bool) -> dict:
 
 
 def study(quick: bool, only: set[str] | None, log=print) -> dict:
-    want = (lambda k: True) if not only else (lambda k: k in only)
+    want = (lambda k: k in DEFAULT_SECTIONS) if not only else (lambda k: k in only)
     ns = _sizes(quick)
     res: dict = {}
 
@@ -691,7 +714,53 @@ def study(quick: bool, only: set[str] | None, log=print) -> dict:
                 + failed(on)
                 + failed(off)
             )
+    if want("growth"):
+        res["growth"] = growth_study(log)
     return res
+
+
+def growth_study(log=print, n: int = 10, times=GROWTH_TIMES) -> list[dict]:
+    """The largest |V| and max |P − P_exact|/(ρ0 g H) over the fluid at ``times`` for the
+    variants :data:`GROWTH_VARIANTS` of the 10³ tank (the last one is the bundled 2-D tank at
+    10², ``--set resolution.dx=1e-3``)."""
+    from rigidsph.io.errors import SimulationError
+
+    out = []
+    base2d = load_case("hydrostatic")
+    H = base2d["domain"]["upper"][1] - base2d["domain"]["lower"][1]
+    for name, extra in GROWTH_VARIANTS:
+        ov = {"resolution.dx": H / n} if extra is None else {**tank_overrides(n), **extra}
+        r = load_case("hydrostatic", ov)
+        rho0, c = r["fluid"]["density"], r["fluid"]["sound_speed"]
+        p0 = r["fluid"]["background_pressure"]
+        g = -r["gravity"]["acceleration"][1]
+        t_wall = time.perf_counter()
+        sim = _simulation(r)
+        s = sim.system
+        nf = s.nf
+        e = {"variant": name.strip(), "overrides": _fmt(ov), "t": [], "max_speed": [], "err": []}
+        e["failed"] = None
+        try:
+            for t in times:
+                sim.advance(t)
+                d = s.p[:nf] - hydrostatic_p_exact(s.x[:nf, 1], H, rho0, g, c, p0)
+                e["t"].append(sim.t)
+                e["max_speed"].append(float(np.sqrt((s.v[:nf] ** 2).sum(axis=1)).max()))
+                e["err"].append(float(np.abs(d).max() / (rho0 * g * H)))
+        except SimulationError as exc:
+            e["failed"] = _err_msg(exc)
+        e["steps"] = sim.step_count
+        e["wall_s"] = time.perf_counter() - t_wall
+        out.append(e)
+        log(
+            f"growth {e['variant']}: |V| "
+            + " ".join(f"{v:.1e}" for v in e["max_speed"])
+            + " err "
+            + " ".join(f"{v:.1e}" for v in e["err"])
+            + f" steps={e['steps']}"
+            + (f" FAILED {e['failed'][:80]}" if e["failed"] else "")
+        )
+    return out
 
 
 def _pct(v) -> str:
@@ -813,19 +882,44 @@ def markdown(res: dict) -> str:
             f"Observed order of the decay-rate error: {_ord_str(_orders(runs, 'e', 'n'))}",
             "",
         ]
+    if "growth" in res:
+        ts = res["growth"][0]["t"]
+        lines += [
+            "| tank variant (10³) | steps to 0.05 s | max \\|V\\| [m/s] at t = "
+            + ", ".join(f"{t:g}" for t in ts)
+            + " s | max \\|P − P_exact\\|/(ρ0 g H) at the same times |",
+            "|---|---|---|---|",
+        ]
+        for e in res["growth"]:
+            lines.append(
+                f"| {e['variant']} | {e['steps']} | "
+                + ", ".join(f"{v:.1e}" for v in e["max_speed"])
+                + " | "
+                + ", ".join(f"{v:.1e}" for v in e["err"])
+                + (" (stopped)" if e["failed"] else "")
+                + " |"
+            )
+        lines.append("")
     if "noise" in res:
         lines += [
-            "| noise case | n | RMS high-pass P with MC [Pa] | without [Pa] | factor at the end | "
-            "min factor over t | factor for P − P_exact | RMS(P − mean) with / without [Pa] |",
-            "|---|---|---|---|---|---|---|---|",
+            "| noise case | n | t_end s | RMS high-pass P with MC [Pa] | without [Pa] | "
+            "factor at t_end | factors over time | factor for P − P_exact | "
+            "RMS(P − mean) with / without [Pa] |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for e in res["noise"]:
-            fs = [f for f in e["factor"] if f]
+            ts = e["with"]["t"] if "t" in e["with"] else e["with"]["times"]
+            step = max(1, (len(ts) - 1) // 4)
+            hist = ", ".join(
+                f"{e['factor'][j]:.1f} ({ts[j]:g} s)"
+                for j in range(len(e["factor"]) - 1, 0, -step)[::-1]
+                if e["factor"][j]
+            )
             fe = e.get("factor_error_final")
             lines.append(
-                f"| {e['case']} | {e['n']} | {e['with']['rms_hf'][-1]:.3e} | "
+                f"| {e['case']} | {e['n']} | {ts[-1]:g} | {e['with']['rms_hf'][-1]:.3e} | "
                 f"{e['without']['rms_hf'][-1]:.3e} | {e['factor_final']:.2f} | "
-                f"{min(fs):.2f} | {'—' if fe is None else f'{fe:.2f}'} | "
+                f"{hist} | {'—' if fe is None else f'{fe:.2f}'} | "
                 f"{e['with']['rms_p'][-1]:.3e} / {e['without']['rms_p'][-1]:.3e} |"
             )
         lines.append("")
