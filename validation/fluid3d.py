@@ -592,6 +592,7 @@ GROWTH_VARIANTS = (
         {**GROWTH_BASE, "numerics.volume_conservation": False},
     ),
     ("  fluid.viscosity = 0.1 (10 ×)", {**GROWTH_BASE, "fluid.viscosity": 0.1}),
+    ("  numerics.boundary = static_ghost", {**GROWTH_BASE, "numerics.boundary": "static_ghost"}),
     ("  the 2-D tank (10², closed)", None),
 )
 GROWTH_TIMES = (0.01, 0.02, 0.03, 0.04, 0.05)
