@@ -229,13 +229,24 @@ def tank_overrides(n_cells: int, boundary: str = "single_layer", mc: bool = True
 
 
 def _fmt(ov: dict) -> str:
-    ov = dict(ov)
-    wv = ov.pop("domain.wall_velocity", None)
-    s = _fmt_overrides(ov)
-    if wv:
-        for side, v in wv.items():
-            s += f" --set domain.wall_velocity.{side}=[" + ",".join(repr(float(e)) for e in v) + "]"
-    return s
+    """The overrides as ``--set`` options of ``rigidsph run``."""
+
+    def val(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return f'"{v}"'
+        if isinstance(v, list | tuple):
+            return "[" + ",".join(val(e) for e in v) + "]"
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    parts = []
+    for k, v in ov.items():
+        if isinstance(v, dict):
+            parts += [f"--set {k}.{kk}={val(vv)}" for kk, vv in v.items()]
+        else:
+            parts.append(f"--set {k}={v if isinstance(v, str) else val(v)}")
+    return " ".join(parts)
 
 
 # ================================================================ runners
