@@ -13,6 +13,11 @@ candidates last longest). ``--set`` overrides case keys as ``rigidsph run --set`
 Default sizes ≈ 30k, 120k and 480k particles (dx = 2e-4, 1e-4, 5e-5 m; the fluid count is
 0.02 × 0.06 / dx²).
 
+``--case channel3d`` times instead the 3-D square channel of `channel3d_overrides` (the
+bundled ``duct`` case: single-layer walls on four sides, periodic along x, 20 spacings
+across at dx = 5e-5 m, flow from rest driven by a body force), made ``--size`` particles
+long (a list: one child per size); `benchmarks/step3d.py` compares it with case A.
+
 ``--checkpoint FILE`` starts instead from a run's checkpoint: a moving state, where the
 particles use up the skin sooner and the neighbour search runs more often, as in a run.
 The one used in docs/performance.md is case A at δ = 1e-4 m after 0.1 s:
@@ -34,9 +39,32 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+CHANNEL_DX = 5e-5  # the 3-D channel's spacing: 20 across its 1 mm × 1 mm section
+CHANNEL_WIDTH = 1e-3
 
 
-def _child(dx: float, steps: int, sets: list[str], checkpoint: Path | None = None) -> dict:
+def channel3d_overrides(size: float, dx: float = CHANNEL_DX) -> dict:
+    """Overrides of the bundled ``duct`` case that make it a 3-D channel of about ``size``
+    particles: the 1 mm square section at spacing ``dx`` (n = 1 mm/dx fluid particles across,
+    n² + 4n particles per slice with the four single-layer walls), as many slices long as
+    ``size`` needs."""
+    n = round(CHANNEL_WIDTH / dx)
+    slices = max(round(size / (n * n + 4 * n)), 6)
+    return {
+        "resolution.dx": dx,
+        "domain.upper": [slices * dx, CHANNEL_WIDTH, CHANNEL_WIDTH],
+        "time.end": 1e3,
+    }
+
+
+def _child(
+    dx: float,
+    steps: int,
+    sets: list[str],
+    checkpoint: Path | None = None,
+    case_name: str = "A",
+    size: float = 5e5,
+) -> dict:
     import numba
 
     from rigidsph.io.case import Case
@@ -44,7 +72,11 @@ def _child(dx: float, steps: int, sets: list[str], checkpoint: Path | None = Non
     from rigidsph.solver.simulation import Simulation
 
     over = dict(kv.split("=", 1) for kv in sets)
-    if checkpoint is None:
+    if case_name == "channel3d":
+        over = {**channel3d_overrides(size), **over}
+        case = Case.from_toml(ROOT / "cases" / "duct.toml", overrides=over).resolved
+        dx = float(case["resolution"]["dx"])
+    elif checkpoint is None:
         over.update({"resolution.dx": dx, "time.end": 1.0})
         case = Case.from_toml(ROOT / "cases" / "single_disk.toml", overrides=over).resolved
     else:
@@ -69,17 +101,24 @@ def _child(dx: float, steps: int, sets: list[str], checkpoint: Path | None = Non
     t_start = float(sim.t)
     searches0 = st.search.searches
     t0 = time.perf_counter()
+    c0 = time.process_time()
     sim.advance(1e9, max_steps=steps)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     pairs = (st.pairs_total - pairs0) / steps
     return {
+        "case": case_name,
         "dx": dx,
         "particles": n,
         "threads": numba.get_num_threads(),
         "steps": steps,
         "wall_s": wall,
         "particle_steps_per_second": n * steps / wall,
+        # CPU seconds of all threads (spinning ones included): on one thread, the cost
+        # without the time other programs held the core
+        "cpu_s": cpu,
+        "cpu_particle_steps_per_second": n * steps / cpu,
         "pairs_per_particle": pairs / n,
         # pair visits per step (integrator.PAIR_VISITS_PER_STEP), neighbour search not counted
         "pair_interactions_per_second": pairs * PAIR_VISITS_PER_STEP * steps / wall,
@@ -103,6 +142,34 @@ def require_checkpoint(ap: argparse.ArgumentParser, path: Path | None) -> None:
         )
 
 
+def run_child(
+    threads: int,
+    dx: float,
+    steps: int,
+    sets=(),
+    checkpoint: Path | None = None,
+    case: str = "A",
+    size: float = 0.0,
+    src: Path | None = None,
+) -> dict:
+    """One measurement in a fresh process (``NUMBA_NUM_THREADS=threads``; ``src``: the package
+    sources to run, default the working tree's); returns its `_child` record."""
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    if src is not None:
+        env["PYTHONPATH"] = str(src)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)]
+        + ["--case", case, "--size", str(size or 5e5)]
+        + [f"--set={kv}" for kv in sets]
+        + ([] if checkpoint is None else ["--checkpoint", str(checkpoint)]),
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dx", type=float, nargs="+", default=[2e-4, 1e-4, 5e-5])
@@ -115,33 +182,37 @@ def main(argv=None) -> int:
         help="start from this run checkpoint (a moving state) instead of case A at rest; "
         "--dx is then the checkpoint's own",
     )
+    ap.add_argument("--case", choices=["A", "channel3d"], default="A")
+    ap.add_argument(
+        "--size",
+        type=float,
+        nargs="+",
+        default=[5e5],
+        help="particles of the 3-D channel (--case channel3d), one child per size",
+    )
     ap.add_argument("--json", type=Path)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     require_checkpoint(ap, a.checkpoint)
     if a.child:
-        print(json.dumps(_child(a.dx[0], a.steps, a.set, a.checkpoint)))
+        r = _child(a.dx[0], a.steps, a.set, a.checkpoint, a.case, a.size[0])
+        print(json.dumps(r))
         return 0
 
-    def child(dx: float, steps: int, threads: int) -> dict:
-        out = subprocess.run(
-            [sys.executable, __file__, "--child", "--dx", str(dx), "--steps", str(steps)]
-            + [f"--set={kv}" for kv in a.set]
-            + ([] if a.checkpoint is None else ["--checkpoint", str(a.checkpoint)]),
-            env=dict(os.environ, NUMBA_NUM_THREADS=str(threads)),
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        return json.loads(out.stdout.strip().splitlines()[-1])
+    def child(dx: float, steps: int, threads: int, size: float = 0.0, case: str = "A") -> dict:
+        return run_child(threads, dx, steps, a.set, a.checkpoint, case, size)
 
     # a small run first fills Numba's cache, so that every measured child loads compiled
     # kernels and its peak memory is the simulation's, not the compiler's
-    child(2.5e-4, 1, 1)
+    child(2.5e-4, 1, 1, 2e4, a.case)
     results = []
-    for dx in a.dx if a.checkpoint is None else a.dx[:1]:
+    if a.case == "channel3d":
+        sizes = [(CHANNEL_DX, s) for s in a.size]
+    else:
+        sizes = [(dx, 0.0) for dx in (a.dx if a.checkpoint is None else a.dx[:1])]
+    for dx, size in sizes:
         for th in a.threads:
-            r = child(dx, a.steps, th)
+            r = child(dx, a.steps, th, size, a.case)
             results.append(r)
             ph = ", ".join(
                 f"{k} {1e3 * v:.1f}"
