@@ -296,8 +296,14 @@ def _commit() -> str:
         return ""
 
 
+_META: dict = {}
+
+
 def _meta() -> dict:
-    return {"commit": _commit(), "python": platform.python_version(), "date": time.strftime("%F")}
+    """The commit checked out, Python and the date when the study started (the code it runs)."""
+    if not _META:
+        _META.update(commit=_commit(), python=platform.python_version(), date=time.strftime("%F"))
+    return dict(_META)
 
 
 def main(argv=None) -> int:
@@ -312,6 +318,7 @@ def main(argv=None) -> int:
     p.add_argument("--merge", action="store_true", help="join the per-boundary results")
     p.add_argument("--out", type=Path, help="output folder (default: docs/validation/)")
     a = p.parse_args(argv)
+    _meta()
     out = a.out or (QUICK_OUT if a.quick else DOCS)
     out.mkdir(parents=True, exist_ok=True)
     if a.rod:
