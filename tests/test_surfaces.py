@@ -459,3 +459,43 @@ def test_mesh_and_sphere_cut_the_fluid_lattice():
         assert s.ds[s.particles_of(wall)].sum() == pytest.approx(
             4 * math.pi * 9e-8 * (0.98118 if sf is mesh else 1.0), rel=1e-4
         )
+
+
+def test_flow_past_a_meshed_sphere_runs():
+    """The icosphere (R = 0.3 mm) as a fixed obstacle in a 1 mm box, walls on y and z,
+    periodic in x, driven by a body force: 20 steps (0.0195 s) of the single layer stay
+    stable, the fluid outside the sphere and the flow along +x."""
+    from rigidsph.io.case import Case
+    from rigidsph.solver.simulation import Simulation
+
+    case = {
+        "case": {"dimension": 3},
+        "domain": {
+            "lower": [0.0, 0.0, 0.0],
+            "upper": [1e-3, 1e-3, 1e-3],
+            "periodic": [True, False, False],
+        },
+        "surfaces": [
+            {
+                "type": "mesh",
+                "file": str(DATA / "icosphere.obj"),
+                "scale": 3e-4,
+                "offset": [5e-4, 5e-4, 5e-4],
+                "fluid_side": "outside",
+            }
+        ],  # fmt: skip
+        "fluid": {"viscosity": 1e-3, "sound_speed": 5e-3, "body_force": [2e-4, 0.0, 0.0]},
+        "gravity": {"acceleration": [0.0, 0.0, 0.0]},
+        "resolution": {"dx": 6.25e-5},
+        "time": {"end": 0.05},
+        "numerics": {"jitter": 0.0},
+    }
+    sim = Simulation(Case.from_dict(case).resolved)
+    s = sim.system
+    dt = sim.dt()
+    sim.advance(20 * dt)
+    nf = s.nf
+    assert np.all(np.isfinite(s.v[:nf]))
+    assert np.linalg.norm(s.x[:nf] - 5e-4, axis=1).min() > 0.98 * 3e-4
+    u = s.v[:nf, 0]
+    assert u.mean() > 0 and u.max() <= 2e-4 * sim.t * (1 + 1e-6)  # at most free acceleration
