@@ -775,6 +775,13 @@ def growth_study(log=print, n: int = 10, times=GROWTH_TIMES) -> list[dict]:
     return out
 
 
+def _growth_per_step(steps, values):
+    """exp of the least-squares slope of ln(values) against the step number."""
+    if len(steps) < 2 or min(values) <= 0:
+        return None
+    return float(math.exp(np.polyfit(np.asarray(steps, float), np.log(values), 1)[0]))
+
+
 def _pct(v) -> str:
     return "—" if v is None else f"{100 * v:+.3f} %"
 
@@ -797,20 +804,22 @@ def markdown(res: dict) -> str:
     lines = []
     if "tank" in res:
         lines += [
-            "| tank boundary | n³ | steps | t s | fluid | face walls | edges | corners | "
-            "linear law (fluid) | offset | max \\|V\\| m/s | wall s | status |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| tank boundary | n³ | steps | t s | fluid | wall or ghost particles | face walls | "
+            "edges | corners | linear law (fluid) | offset | max \\|V\\| m/s | wall s | status |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for o in res["tank"]:
             f = o.get("final")
+            ghost = o["boundary"] == "static_ghost"  # no particle on the walls
             if f is None or o["failed"]:
-                vals = ["—"] * 7
+                vals = ["—"] * 8
             else:
                 vals = [
                     f"{f['err_fluid']:.2e}",
-                    f"{f['err_face']:.2e}",
-                    f"{f['err_edge']:.2e}",
-                    f"{f['err_corner']:.2e}",
+                    f"{f['err_solid']:.2e}",
+                    "—" if ghost else f"{f['err_face']:.2e}",
+                    "—" if ghost else f"{f['err_edge']:.2e}",
+                    "—" if ghost else f"{f['err_corner']:.2e}",
                     f"{f['err_linear_fluid']:.2e}",
                     f"{f['offset']:+.1e}",
                     f"{f['max_speed']:.1e}",
@@ -820,6 +829,20 @@ def markdown(res: dict) -> str:
                 f"| {o['boundary']} | {o['n_cells']} | {o['steps']} | {o['t_reached']:.4f} | "
                 + " | ".join(vals)
                 + f" | {o['wall_s']:.0f} | {status} |"
+            )
+        lines += [
+            "",
+            "| tank boundary | n³ | max \\|P − P_exact\\|/(ρ0 g H), fluid, at the records | "
+            "growth per step (fit from the 4th record on) |",
+            "|---|---|---|---|",
+        ]
+        for o in res["tank"]:
+            h = o["history"]
+            g = _growth_per_step([e["step"] for e in h][3:], [e["err_fluid"] for e in h][3:])
+            lines.append(
+                f"| {o['boundary']} | {o['n_cells']} | "
+                + ", ".join(f"{e['err_fluid']:.1e}" for e in h)
+                + f" | {'—' if g is None else f'×{g:.4f}'} |"
             )
         lines += ["", "| tank boundary | observed order of the fluid error |", "|---|---|"]
         for boundary in ("single_layer", "static_ghost"):
