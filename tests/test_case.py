@@ -75,6 +75,7 @@ def test_good_case_resolves_with_defaults():
         "checkpoint_interval": 0.05 / 10,
         "checkpoints_kept": 2,
         "plot": True,
+        "format": "vtu",
     }
     disk, ell, obst = r["bodies"]
     assert disk == {
