@@ -181,3 +181,34 @@ def test_schema_command(tmp_path, capsys):
     doc.write_text("# no markers\n", encoding="utf-8")
     assert cli.main(["schema", "--markdown", str(doc)]) == 2
     assert "no <!-- schema:case begin" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("case", "section", "entry"),
+    [
+        (
+            "poiseuille",
+            "surfaces",
+            {"type": "sphere", "center": [0.0, 0.0], "radius": 1e-4, "fluid_side": "outside"},
+        ),
+        (
+            "duct",
+            "bodies",
+            {
+                "name": "a",
+                "shape": "disk",
+                "radius": 1e-4,
+                "center": [1e-4, 5e-4, 5e-4],
+                "density": 1.0,
+            },
+        ),
+    ],
+)
+def test_json_schema_refuses_sections_of_another_dimension(case, section, entry):
+    # [[surfaces]] are 3-D only and [[bodies]] 2-D only (Section.dimensions), as the validator
+    data = tomllib.loads((HERE.parent / "cases" / f"{case}.toml").read_text(encoding="utf-8"))
+    assert [e.message for e in _validator().iter_errors(data)] == []
+    data[section] = [entry]
+    assert [e.message for e in _validator().iter_errors(data)] == [
+        f"{[entry]!r} is expected to be empty"
+    ]

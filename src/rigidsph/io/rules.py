@@ -29,13 +29,16 @@ def check_dimension(dim: Any) -> CaseError | None:
     return CaseError(f"must be {valid}", "case.dimension", dim)
 
 
-def _only_in_2d(r: dict, ctx: dict, problems: Problems, section: str, instead: str) -> bool:
-    """Report a 2-D-only section given in a 3-D case; True if it was (the section's other
-    checks are then skipped)."""
-    if ctx["dim"] == 2 or not r[section]:
+def not_in_this_dimension(r: dict, ctx: dict, problems: Problems, section: str) -> bool:
+    """Report entries of a section that the case's dimension does not have (``Section.
+    dimensions``, with its ``elsewhere`` hint); True if it did (the section's other checks are
+    then skipped)."""
+    sec = SECTIONS[section]
+    if sec.available_in(ctx["dim"]) or not r[section]:
         return False
     problems.report(
-        f"is not available in {ctx['dim']}-D cases ({instead}; {len(r[section])} given)", section
+        f"is not available in {ctx['dim']}-D cases ({sec.elsewhere}; {len(r[section])} given)",
+        section,
     )
     return True
 
@@ -122,7 +125,7 @@ def _unwalled_message(side: str, dim: int, extra: str = "") -> str:
 
 
 def curves_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
-    if _only_in_2d(r, ctx, problems, "curves", "curves are 2-D walls; 3-D walls are box sides"):
+    if not_in_this_dimension(r, ctx, problems, "curves"):
         return
     lo, hi = r["domain"]["lower"], r["domain"]["upper"]
     box = ok(lo, hi)
@@ -158,16 +161,6 @@ def curves_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
             ce = c["center"]
             if box and ok(ce) and (np.any(np.asarray(ce) < lo) or np.any(np.asarray(ce) > hi)):
                 problems.report("arc centre must lie inside the domain box", f"{path}.center", ce)
-
-
-def _only_in_3d(r: dict, ctx: dict, problems: Problems, section: str, instead: str) -> bool:
-    """Report a 3-D-only section given in a 2-D case (the mirror of :func:`_only_in_2d`)."""
-    if ctx["dim"] == 3 or not r[section]:
-        return False
-    problems.report(
-        f"is not available in {ctx['dim']}-D cases ({instead}; {len(r[section])} given)", section
-    )
-    return True
 
 
 def _surface_extent(s: dict, problems: Problems, path: str, base: Any) -> Any:
@@ -216,10 +209,7 @@ def surfaces_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: li
     both ends and its velocity along it, a mesh file a closed mesh. Sides of a non-periodic axis
     left without a wall (domain_rule) need surfaces that seal the fluid off from them (checked
     in rigidsph.io.checks once dx is known); without any surface they are an error here."""
-    if _only_in_3d(
-        r, ctx, problems, "surfaces", "surfaces are 3-D walls; in 2-D use [[curves]]: polylines "
-        "and arcs (a full arc is a cylinder)",
-    ):  # fmt: skip
+    if not_in_this_dimension(r, ctx, problems, "surfaces"):
         return
     unwalled = ctx.get("unwalled", [])
     if unwalled and not r["surfaces"]:
@@ -296,7 +286,7 @@ def bodies_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list
     from rigidsph.physics.placement import body_shape
     from rigidsph.physics.shapes import rotation_matrix
 
-    if _only_in_2d(r, ctx, problems, "bodies", "3-D rigid bodies are not supported yet"):
+    if not_in_this_dimension(r, ctx, problems, "bodies"):
         return
     seen: dict[str, int] = {}
     entries = raw if isinstance(raw, list) else []

@@ -381,6 +381,8 @@ def json_schema() -> dict:
                 "then": {
                     "properties": {
                         name: section_schema(sec, dim)
+                        if sec.available_in(dim)
+                        else {"type": "array", "maxItems": 0, "description": sec.elsewhere}
                         for name, sec in SECTIONS.items()
                         if name != "case"
                     }

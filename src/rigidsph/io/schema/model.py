@@ -137,6 +137,12 @@ class Section:
     noun: str = ""  # one entry, in messages ("curve", "body")
     foreign: dict[str, str] = field(default_factory=dict)  # discriminator -> message template
     order: tuple[str, ...] = ()  # resolution order where a key depends on a later one
+    # the dimensions whose cases may give entries (None: every one), and what to use elsewhere
+    dimensions: tuple[int, ...] | None = None
+    elsewhere: str = ""
+
+    def available_in(self, dim: int) -> bool:
+        return self.dimensions is None or dim in self.dimensions
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -186,6 +186,8 @@ CURVES = Section(
     ),
     array=True,
     noun="curve",
+    dimensions=(2,),
+    elsewhere="curves are 2-D walls; 3-D walls are box sides and [[surfaces]]",
     foreign={"type": "not a key of a {value!r} curve (keys: {keys})"},
 )
 
@@ -275,6 +277,9 @@ SURFACES = Section(
     ),
     array=True,
     noun="surface",
+    dimensions=(3,),
+    elsewhere="surfaces are 3-D walls; in 2-D use [[curves]]: polylines and arcs (a full arc "
+    "is a cylinder)",
     foreign={"type": "not a key of a {value!r} surface (keys: {keys})"},
 )
 
@@ -482,6 +487,8 @@ BODIES = Section(
     ),
     array=True,
     noun="body",
+    dimensions=(2,),
+    elsewhere="3-D rigid bodies are not supported yet",
     foreign={
         "shape": "not a key of a {value!r} body (its size {own})",
         "motion": "only for motion = {allowed} (this body is {value!r})",
