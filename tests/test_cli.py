@@ -203,6 +203,18 @@ def test_info(capsys):
     assert "assumes " in out and "particle-steps/s per thread at this size" in out
 
 
+def test_info_of_a_3d_case_lists_its_surfaces(capsys):
+    # the bundled pipe: a 1 mm cylinder along x, dx = 5e-5 m (10 dx radius), box 0.4 x 1 x 1 mm
+    rc = cli.main(["info", "pipe"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "0.0004 x 0.001 x 0.001 m; walls: none; periodic: x" in out
+    assert "surface 0   cylinder along x, fluid inside, radius 0.0005 m = 10 dx" in out
+    # the estimate of the boundary particles is the area over dx^2: 2 pi R L / dx^2 = 502.7
+    # (the layout has 8 rings of round(2 pi R / dx) = 63)
+    assert "boundary ~ 503," in out
+
+
 def test_info_with_override_and_bad_case(capsys):
     assert cli.main(["info", str(GOOD), "--set", "time.dt=1e-5"]) == 0
     assert "(fixed)" in capsys.readouterr().out

@@ -347,6 +347,12 @@ def cmd_info(args: argparse.Namespace) -> int:
     ]
     from rigidsph.io.case import shape_properties
 
+    for k, c in enumerate(r.get("curves") or []):
+        lines.append((f"curve {k}", f"{c['type']}, fluid {c['fluid_side']}"))
+    for k, sf in enumerate(r.get("surfaces") or []):
+        size = f", radius {sf['radius']:g} m = {sf['radius'] / dx:.3g} dx" if "radius" in sf else ""
+        where = f" along {sf['axis']}" if "axis" in sf else ""
+        lines.append((f"surface {k}", f"{sf['type']}{where}, fluid {sf['fluid_side']}{size}"))
     for b in r["bodies"]:
         w = shape_properties(b)["min_width"]
         lines.append(
