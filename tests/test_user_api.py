@@ -417,6 +417,38 @@ def test_assumed_throughput_interpolates_in_log_size():
     assert cli.assumed_throughput(n0, 2) == r0  # a measured 2.05× counts as 2×
 
 
+def test_info_3d_rate_table_is_the_one_of_performance_md():
+    """estimates.THROUGHPUT_BY_SIZE_3D, SPEEDUP_3D and BYTES_PER_PARTICLE_3D against
+    docs/performance.md's "3-D throughput by size" table and its stated speed-up."""
+    from rigidsph import estimates as es
+
+    text = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    section = text.split("### 3-D throughput by size", 1)[1].split("\n### ", 1)[0]
+    date = es.THROUGHPUT_SOURCE_3D.rsplit(", ", 1)[1]
+    assert es.THROUGHPUT_SOURCE_3D.startswith("docs/performance.md, ") and date in section
+    rows = re.findall(r"^\| ([\d ]+) \| ([\d.e]+) \|", section, re.M)
+    table = tuple((int(n.replace(" ", "")), float(r1)) for n, r1 in rows)
+    assert table == es.THROUGHPUT_BY_SIZE_3D
+    assert f"`rigidsph info` assumes {es.SPEEDUP_3D}× on two threads" in section
+    assert f"{es.BYTES_PER_PARTICLE_3D} bytes per particle" in section
+
+
+def test_info_uses_the_3d_rate_for_a_3d_case():
+    from rigidsph import estimates as es
+
+    (n0, r0), *_, (n1, r1) = es.THROUGHPUT_BY_SIZE_3D
+    assert cli.assumed_throughput(n0, 1, 3) == pytest.approx(r0)
+    assert cli.assumed_throughput(1e9, 1, 3) == pytest.approx(r1)
+    assert cli.assumed_throughput(n1, 2, 3) == pytest.approx(r1 * min(es.SPEEDUP_3D / 2, 1))
+    info = cli.case_info(Case.from_toml("duct"), 1)
+    n = info["particles"]["total"]
+    assert info["rate_per_thread"] == cli.assumed_throughput(n, 1, 3)
+    assert info["rate_source"] == es.THROUGHPUT_SOURCE_3D
+    assert info["memory_bytes"] == n * es.BYTES_PER_PARTICLE_3D
+    assert info["wall_time_s"] == pytest.approx(n * info["steps"] / info["rate_per_thread"])
+    assert cli.case_info(Case.from_toml("single_disk"), 1)["rate_source"] == cli.THROUGHPUT_SOURCE
+
+
 def test_info_prints_the_rate_it_assumes(capsys):
     assert cli.main(["info", "single_disk", "--threads", "2"]) == 0
     out = capsys.readouterr().out

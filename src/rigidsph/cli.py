@@ -390,7 +390,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         ("steps", f"{_fmt_count(info['steps'])} to t = {r['time']['end']:g} s"),
         (
             "memory",
-            f"~ {_fmt_bytes(info['memory_bytes'])} ({BYTES_PER_PARTICLE // 1024} KB/particle)",
+            f"~ {_fmt_bytes(info['memory_bytes'])} "
+            f"({round(info['bytes_per_particle'] / 1024, 1):g} KB/particle)",
         ),
         (
             "wall time",

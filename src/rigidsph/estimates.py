@@ -17,6 +17,22 @@ THROUGHPUT_BY_SIZE = (
     (481_330, 1.25e6, 1.78),
 )
 THROUGHPUT_SOURCE = "docs/performance.md, 2026-12-13"
+# The same in 3-D (docs/performance.md, "3-D", "Throughput by size": `python
+# benchmarks/step3d.py`, the 3-D channel on one thread): (particles, particle-steps/s on one
+# thread, by the process's CPU time), and the two-thread speed-up measured at
+# THREADS_3D_SIZE particles, assumed at every size. With ≈ 75 neighbours per particle against ≈ 20 in 2-D, a particle-step costs
+# several times more.
+THROUGHPUT_BY_SIZE_3D = (
+    (100_672, 1.55e5),
+    (252_164, 1.46e5),
+    (504_328, 1.57e5),
+    (1_008_172, 1.55e5),
+    (2_016_828, 1.30e5),
+)
+THREADS_3D_SIZE = 504_328
+SPEEDUP_3D = 1.37  # measured on a loaded host (docs/performance.md, "3-D threads")
+THROUGHPUT_SOURCE_3D = "docs/performance.md, 2026-12-17"
+BYTES_PER_PARTICLE_3D = 4700  # peak resident memory per particle at 504 328 (the same page)
 
 
 def available_threads() -> int:
@@ -26,17 +42,20 @@ def available_threads() -> int:
     return len(allowed_cpus())
 
 
-def assumed_throughput(particles: float, threads: int) -> float:
+def assumed_throughput(particles: float, threads: int, dim: int = 2) -> float:
     """Particle-steps/s per thread that ``rigidsph info`` assumes for a run of ``particles`` on
-    ``threads`` threads: one thread's rate of THROUGHPUT_BY_SIZE, interpolated in
-    log(particles); on two threads or more, times the two-thread speed-up over two (at most 1:
-    no thread does more than one alone; beyond two threads the measured two-thread efficiency
-    is assumed)."""
-    sizes = [math.log(n) for n, _, _ in THROUGHPUT_BY_SIZE]
+    ``threads`` threads in ``dim`` dimensions: one thread's rate of THROUGHPUT_BY_SIZE (3-D:
+    THROUGHPUT_BY_SIZE_3D), interpolated in log(particles); on two threads or more, times the
+    two-thread speed-up over two (at most 1: no thread does more than one alone; beyond two
+    threads the measured two-thread efficiency is assumed)."""
+    table = THROUGHPUT_BY_SIZE
+    if dim == 3:
+        table = tuple((n, r, SPEEDUP_3D) for n, r in THROUGHPUT_BY_SIZE_3D)
+    sizes = [math.log(n) for n, _, _ in table]
     x = math.log(max(float(particles), 1.0))
 
     def interp(column: int) -> float:
-        values = [row[column] for row in THROUGHPUT_BY_SIZE]
+        values = [row[column] for row in table]
         if x <= sizes[0]:
             return values[0]
         for k in range(1, len(sizes)):
@@ -68,7 +87,9 @@ def case_info(case, threads: int | None = None) -> dict:
     steps = math.ceil(r["time"]["end"] / dt - 1e-9)
     threads = threads or available_threads()
     work = counts["total"] * steps
-    rate = assumed_throughput(counts["total"], threads)
+    dim = int(r["case"].get("dimension", 2))
+    rate = assumed_throughput(counts["total"], threads, dim)
+    per_particle = BYTES_PER_PARTICLE_3D if dim == 3 else BYTES_PER_PARTICLE
     return {
         "particles": counts,
         "h": r["resolution"]["h_factor"] * dx,
@@ -78,9 +99,10 @@ def case_info(case, threads: int | None = None) -> dict:
         "dt_stable": dt_stable,
         "dt_limit": "acoustic" if dx / (u + c) <= dx * dx / nu else "viscous",
         "steps": steps,
-        "memory_bytes": counts["total"] * BYTES_PER_PARTICLE,
+        "memory_bytes": counts["total"] * per_particle,
+        "bytes_per_particle": per_particle,
         "threads": threads,
         "rate_per_thread": rate,
-        "rate_source": THROUGHPUT_SOURCE,
+        "rate_source": THROUGHPUT_SOURCE_3D if dim == 3 else THROUGHPUT_SOURCE,
         "wall_time_s": work / (rate * threads),
     }
