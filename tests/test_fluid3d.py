@@ -8,8 +8,9 @@ path) with a margin of about 25 %, so that a regression of a quarter of the erro
 never above the issue's targets (1 % of the peak velocity for the flows at 20 across, 0.5 % of
 ρ0 g H for the tank, 1 % for the Beltrami decay rate at 32³, a noise reduction ≥ 2).
 
-All runs use one Numba thread. Total ≈ 1 min on one idle core; the ``slow`` tests (the study's
-20-across duct to steady state and the 24³ Beltrami box) run with ``-m slow``.
+All runs use one Numba thread. Total ≈ 80 s on one core of a loaded 2-core machine; the
+``slow`` tests (the study's 20-across duct to steady state and the 24³ Beltrami box, ~10 min)
+run with ``-m slow``.
 """
 
 from __future__ import annotations
@@ -212,11 +213,12 @@ def test_beltrami_noise_modified_continuity(record_property):
 
 @pytest.mark.slow
 def test_beltrami_24(record_property):
-    """The study's 24³ run (1317 steps to t = 0.5 s): decay rate within 1 % of νk²."""
+    """The study's 24³ run (1316 steps to t = 0.5 s): decay rate within 0.65 % of νk² (measured
+    −0.515 %; the target, 1 % at 32³, is met already here)."""
     o = V.run_beltrami(24)
     assert o["failed"] is None, o["failed"]
     _report(record_property, "beltrami_24_rate_err", o["rate_err"])
-    assert abs(o["rate_err"]) <= 0.01
+    assert abs(o["rate_err"]) <= 0.0065
 
 
 # ====================================================================== hydrostatic tank
@@ -242,9 +244,10 @@ def test_tank_short(record_property):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="3-D single-layer tank: a growing mode next to the walls (×2 per 0.005 s at 10³, "
-    "faster at 15³ and 20³; not the edges or corners, also between two plane walls; damped by "
-    "10 × the viscosity, absent with static ghosts). Measured at 10³, t = 0.05 s: "
+    reason="3-D single-layer tank: a mode growing by ×1.007 per step next to the walls (at "
+    "10³, 15³ and 20³; also between two plane walls without edges or corners; faster in time "
+    "at a smaller Δt, not seen at time.cfl = 0.5; damped by 10 × the viscosity; absent with "
+    "static ghosts). Measured at 10³, t = 0.05 s: "
     "max |P − P_exact| = 1.06e-2 ρ0 g H, max |V| = 1.17e-3 m/s (docs/validation.md, "
     "hydrostatic tank in 3-D)",
 )

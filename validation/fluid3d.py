@@ -939,8 +939,8 @@ def markdown(res: dict) -> str:
         lines += [
             "| noise case | n | t_end s | RMS high-pass P with MC [Pa] | without [Pa] | "
             "factor at t_end | factors over time | factor for P − P_exact | "
-            "RMS(P − mean) with / without [Pa] |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "RMS(P − mean) with / without [Pa] | decay rate / νk² − 1 with / without |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for e in res["noise"]:
             ts = e["with"]["t"] if "t" in e["with"] else e["with"]["times"]
@@ -955,7 +955,12 @@ def markdown(res: dict) -> str:
                 f"| {e['case']} | {e['n']} | {ts[-1]:g} | {e['with']['rms_hf'][-1]:.3e} | "
                 f"{e['without']['rms_hf'][-1]:.3e} | {e['factor_final']:.2f} | "
                 f"{hist} | {'—' if fe is None else f'{fe:.2f}'} | "
-                f"{e['with']['rms_p'][-1]:.3e} / {e['without']['rms_p'][-1]:.3e} |"
+                f"{e['with']['rms_p'][-1]:.3e} / {e['without']['rms_p'][-1]:.3e} | "
+                + (
+                    f"{_pct(e['with']['rate_err'])} / {_pct(e['without']['rate_err'])} |"
+                    if "rate_err" in e["with"]
+                    else "— |"
+                )
             )
         lines.append("")
     return "\n".join(lines)
