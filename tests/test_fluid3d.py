@@ -8,7 +8,7 @@ path) with a margin of about 25 %, so that a regression of a quarter of the erro
 never above the issue's targets (1 % of the peak velocity for the flows at 20 across, 0.5 % of
 ρ0 g H for the tank, 1 % for the Beltrami decay rate at 32³, a noise reduction ≥ 2).
 
-All runs use one Numba thread. Total ≈ 80 s on one core of a loaded 2-core machine; the
+All runs use one Numba thread. Total ≈ 45 s on one core (80 s on a loaded 2-core machine); the
 ``slow`` tests (the study's 20-across duct to steady state and the 24³ Beltrami box, ~10 min)
 run with ``-m slow``.
 """
@@ -244,7 +244,7 @@ def test_tank_short(record_property):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="3-D single-layer tank: a mode growing by ×1.007 per step next to the walls (at "
+    reason="3-D single-layer tank: a mode growing by ×1.007 per step (at "
     "10³, 15³ and 20³; also between two plane walls without edges or corners; faster in time "
     "at a smaller Δt, not seen at time.cfl = 0.5; damped by 10 × the viscosity; absent with "
     "static ghosts). Measured at 10³, t = 0.05 s: "
