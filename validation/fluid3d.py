@@ -1,9 +1,12 @@
 """3-D fluid validation of rigidsph against exact solutions (docs/validation.md, "3-D flows").
 
-    python validation/fluid3d.py                     # full study -> docs/validation/
+    python validation/fluid3d.py                     # full study -> docs/validation/ (~2 h
+                                                     #   on one core; better: --only, in parallel)
     python validation/fluid3d.py --quick             # coarse subset -> runs/validation3d_quick/
     python validation/fluid3d.py --only duct beltrami [--out DIR]   # merges into the JSON there
+    python validation/fluid3d.py --only growth       # the tank's growing mode (~2 min)
     python validation/fluid3d.py --json FILE         # also write the results to FILE
+    python validation/fluid3d.py --replot            # figures and tables from the saved results
 
 Studies (``--only`` names), each at three resolutions with the observed order:
 
@@ -22,8 +25,10 @@ Studies (``--only`` names), each at three resolutions with the observed order:
   ``highpass_pressure`` of validation/fluid.py), with and without it, in the duct and the
   Beltrami box.
 
+* ``growth`` (only when named): the tank's growing mode at 10³, one key changed at a time.
+
 The single-layer walls are the default; the static-ghost baseline is run beside them in the
-tank, between the plates and in the duct. Every run uses one Numba thread and the bundled cases
+tank (10³, 15³), between the plates (10, 20, 40) and in the duct (10, 20). Every run uses one Numba thread and the bundled cases
 changed only by the overrides stored with its results (``--set`` keys of ``rigidsph run``).
 Writes ``fluid3d_results.json`` and the ``*_3d.png`` figures into the output folder and prints
 a Markdown table (:func:`markdown`). The module is import-safe: tests/test_fluid3d.py uses its
@@ -611,11 +616,11 @@ GROWTH_TIMES = (0.01, 0.02, 0.03, 0.04, 0.05)
 
 def _sizes(quick: bool) -> dict:
     return {
-        "tank": (10, 15) if quick else (10, 15, 20),
-        "tank_ghost": (10, 15),  # the baseline at 20³ (17 576 particles) would cost ~10 min
+        "tank": (10, 12) if quick else (10, 15, 20),
+        "tank_ghost": (10,) if quick else (10, 15),  # 20³ (17 576 particles): ~10 min
         "plates": (10, 20) if quick else (10, 20, 40),
         "duct": (10, 20) if quick else (10, 20, 40),
-        "duct_ghost": (10, 20),  # the baseline at 40 (19 000 particles) would cost ~15 min
+        "duct_ghost": (10,) if quick else (10, 20),  # 40 (19 000 particles): ~15 min
         "beltrami": (12, 16) if quick else (16, 24, 32),
         "noise_beltrami": (12,) if quick else (12, 16),
         "noise_duct": 10 if quick else 20,
