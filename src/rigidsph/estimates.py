@@ -17,20 +17,20 @@ THROUGHPUT_BY_SIZE = (
     (481_330, 1.25e6, 1.78),
 )
 THROUGHPUT_SOURCE = "docs/performance.md, 2026-12-13"
-# The same in 3-D (docs/performance.md, "3-D", "Throughput by size": `python
+# The same in 3-D (docs/performance.md, "3-D throughput by size": `python
 # benchmarks/step3d.py`, the 3-D channel on one thread): (particles, particle-steps/s on one
-# thread, by the process's CPU time), and the two-thread speed-up measured at
-# THREADS_3D_SIZE particles, assumed at every size. With ≈ 75 neighbours per particle against ≈ 20 in 2-D, a particle-step costs
-# several times more.
+# thread), and the two-thread speed-up measured at THREADS_3D_SIZE particles, assumed at
+# every size. With ≈ 75 neighbours per particle against ≈ 20 in 2-D, a particle-step costs
+# about six times more.
 THROUGHPUT_BY_SIZE_3D = (
-    (100_672, 1.55e5),
-    (252_164, 1.46e5),
-    (504_328, 1.57e5),
-    (1_008_172, 1.55e5),
-    (2_016_828, 1.30e5),
+    (100_672, 1.39e5),
+    (252_164, 1.54e5),
+    (504_328, 1.42e5),
+    (1_008_172, 1.51e5),
+    (2_016_828, 1.53e5),
 )
 THREADS_3D_SIZE = 504_328
-SPEEDUP_3D = 1.37  # measured on a loaded host (docs/performance.md, "3-D threads")
+SPEEDUP_3D = 1.71  # median of three rounds (docs/performance.md, "3-D threads")
 THROUGHPUT_SOURCE_3D = "docs/performance.md, 2026-12-17"
 BYTES_PER_PARTICLE_3D = 4700  # peak resident memory per particle at 504 328 (the same page)
 
