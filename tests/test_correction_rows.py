@@ -1,9 +1,10 @@
 """The 2-D correction row in registers is the table-driven row of M3 and M5 (docs/method.md).
 
 `numerics.consistent.correction_row` computes B_i and B̂_i in 2-D with every moment and the
-3×3 system of B̂ held in registers (`correction_row_2d`, `_solve3`); other dimensions use
-the index tables (`correction_row_tables`). These tests pin the register path to the table
-path, and its elimination to the general one, including the rows that are flagged singular.
+3×3 system of B̂ held in registers (`correction_row_2d`, `_solve3`); 1-D uses the index
+tables (`correction_row_tables`), and 3-D its own register row (tests/test_kernels3d.py).
+These tests pin the 2-D register path to the table path, and its elimination to the general
+one, including the rows that are flagged singular.
 """
 
 from __future__ import annotations
