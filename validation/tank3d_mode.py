@@ -1,0 +1,116 @@
+"""Where the growing mode of the 3-D single-layer hydrostatic tank lives, and what it needs.
+
+    python validation/tank3d_mode.py [--n 10] [--end 0.05]
+
+The closed 1 cm cube of docs/validation.md ("Hydrostatic tank in 3-D"), 10³ fluid particles,
+one Numba thread. Three diagnoses, each a run of the bundled ``hydrostatic`` case made 3-D:
+
+* ``layers``: after ``--end`` s, the RMS speed of the fluid particles by their distance to
+  the nearest wall (in spacings: 0.5, 1.5, ...) and the fastest particles with their
+  distances to the three pairs of walls and the direction of their velocity;
+* ``exact_wall``: the same run with the surface particles' pressure replaced, after every
+  evaluation of M11, by the exact hydrostatic pressure (the density from the equation of
+  state) — is the wall-pressure closure the cause?;
+* ``cfl``: ``time.cfl = 0.5`` (twice the default step, so twice the modified continuity
+  equation's filter Δt (D_wide − D_compact), M9) to ten times ``--end``.
+
+Prints one line per run: max |V| at five times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from fluid import hydrostatic_p_exact, load_case, single_thread  # noqa: E402
+
+H, RHO0, G, C = 0.01, 1000.0, 9.81, 5.0
+
+
+def tank(n: int, end: float, **extra) -> dict:
+    ov = {
+        "case.dimension": 3,
+        "domain.lower": [0.0, 0.0, 0.0],
+        "domain.upper": [H, H, H],
+        "gravity.acceleration": [0.0, -G, 0.0],
+        "resolution.dx": H / n,
+        "time.end": end,
+    }
+    ov.update(extra)
+    return load_case("hydrostatic", ov)
+
+
+def run(r: dict, end: float, exact_wall: bool = False):
+    from rigidsph.io.errors import SimulationError
+    from rigidsph.solver import backend
+    from rigidsph.solver.simulation import Simulation
+
+    original = backend.NumbaBackend.wall_pressure
+
+    def exact(self, w, nl):
+        original(self, w, nl)
+        s = self.sys
+        sp = s.solid_particles
+        s.p[sp] = hydrostatic_p_exact(s.x[sp, 1], H, RHO0, G, C)
+        s.rho[sp] = RHO0 + s.p[sp] / C**2
+
+    if exact_wall:
+        backend.NumbaBackend.wall_pressure = exact
+    try:
+        sim = Simulation(r)
+        s = sim.system
+        speeds, failed = [], None
+        try:
+            for t in np.linspace(end / 5, end, 5):
+                sim.advance(t)
+                speeds.append(float(np.abs(s.v[: s.nf]).max()))
+        except SimulationError:
+            failed = f"stopped unstable at t = {sim.t:.4g} s, step {sim.step_count}"
+    finally:
+        backend.NumbaBackend.wall_pressure = original
+    return sim, speeds, failed
+
+
+def line(name: str, sim, speeds, failed) -> str:
+    v = ", ".join(f"{x:.1e}" for x in speeds)
+    return f"{name}: {sim.step_count} steps, max |V| [m/s] = {v}" + (
+        f"; {failed}" if failed else ""
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--n", type=int, default=10, help="particles across (default 10)")
+    ap.add_argument("--end", type=float, default=0.05, help="end time [s] (default 0.05)")
+    a = ap.parse_args(argv)
+    single_thread()
+    dx = H / a.n
+
+    sim, speeds, failed = run(tank(a.n, a.end), a.end)
+    print(line("default", sim, speeds, failed))
+    s = sim.system
+    x, v = s.x[: s.nf], s.v[: s.nf]
+    sp = np.linalg.norm(v, axis=1)
+    dist = np.minimum(x, H - x) / dx  # distance to the lower and upper wall of each axis
+    nearest = dist.min(axis=1)
+    for k in range(4):
+        m = (nearest >= k) & (nearest < k + 1)
+        print(f"  fluid at {k + 0.5:g} dx from the nearest wall: {int(m.sum())} particles, "
+              f"RMS speed {np.sqrt(np.mean(sp[m] ** 2)):.2e} m/s")  # fmt: skip
+    for i in np.argsort(-sp)[:6]:
+        d = ", ".join(f"{e:.2f}" for e in dist[i])
+        u = ", ".join(f"{e:+.2f}" for e in v[i] / sp[i])
+        print(f"  |V| = {sp[i]:.2e} m/s at ({d}) dx from the walls, direction ({u})")
+
+    print(line("exact wall pressure", *run(tank(a.n, a.end), a.end, exact_wall=True)))
+    print(line("time.cfl = 0.5", *run(tank(a.n, 10 * a.end, **{"time.cfl": 0.5}), 10 * a.end)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
