@@ -205,8 +205,13 @@ def test_cli_run_poiseuille_tiny(tmp_path, capsys):
     info = json.loads((out / "run.json").read_text(encoding="utf-8"))
     assert info["particle_steps_per_second"] > 0 and info["steps"] == 40
     load_checkpoint(out / "checkpoint.h5")
+    # the field plots; the body plots only where a run has bodies
     for name in PLOTS:
-        assert (out / "plots" / name).stat().st_size > 1000
+        png = out / "plots" / name
+        if name.startswith(("pressure", "speed")):
+            assert png.stat().st_size > 1000
+        else:
+            assert not png.exists(), name
     vtus = sorted((out / "snapshots").glob("particles_*.vtu"))
     assert len(vtus) == 3
     m = meshio.read(vtus[-1])
