@@ -30,7 +30,7 @@ THROUGHPUT_BY_SIZE_3D = (
     (2_016_828, 1.53e5),
 )
 THREADS_3D_SIZE = 504_328
-SPEEDUP_3D = 1.71  # median of three rounds (docs/performance.md, "3-D threads")
+SPEEDUP_3D = 1.86  # the rounds that held both cores (docs/performance.md, "3-D threads")
 THROUGHPUT_SOURCE_3D = "docs/performance.md, 2026-12-17"
 BYTES_PER_PARTICLE_3D = 4700  # peak resident memory per particle at 504 328 (the same page)
 
