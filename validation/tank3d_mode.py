@@ -12,7 +12,8 @@ one Numba thread. Three diagnoses, each a run of the bundled ``hydrostatic`` cas
   evaluation of M11, by the exact hydrostatic pressure (the density from the equation of
   state) — is the wall-pressure closure the cause?;
 * ``cfl``: ``time.cfl = 0.5`` (twice the default step, so twice the modified continuity
-  equation's filter Δt (D_wide − D_compact), M9) to ten times ``--end``.
+  equation's filter Δt (D_wide − D_compact), M9) to ten times ``--end``;
+* ``wall_volume``: the surface particles' quadrature volume ω_b = δ³ (M2) scaled by ½ and 2.
 
 Prints one line per run: max |V| at five times.
 """
@@ -45,12 +46,18 @@ def tank(n: int, end: float, **extra) -> dict:
     return load_case("hydrostatic", ov)
 
 
-def run(r: dict, end: float, exact_wall: bool = False):
+def run(r: dict, end: float, exact_wall: bool = False, wall_volume: float = 1.0):
     from rigidsph.io.errors import SimulationError
-    from rigidsph.solver import backend
+    from rigidsph.solver import backend, boundary
     from rigidsph.solver.simulation import Simulation
 
     original = backend.NumbaBackend.wall_pressure
+    arrays = boundary.SingleLayer.solid_arrays
+
+    def scaled(self, lay, dx, dim):
+        out = arrays(self, lay, dx, dim)
+        out["vol"] = out["vol"] * wall_volume
+        return out
 
     def exact(self, w, nl):
         original(self, w, nl)
@@ -61,6 +68,7 @@ def run(r: dict, end: float, exact_wall: bool = False):
 
     if exact_wall:
         backend.NumbaBackend.wall_pressure = exact
+    boundary.SingleLayer.solid_arrays = scaled
     try:
         sim = Simulation(r)
         s = sim.system
@@ -73,6 +81,7 @@ def run(r: dict, end: float, exact_wall: bool = False):
             failed = f"stopped unstable at t = {sim.t:.4g} s, step {sim.step_count}"
     finally:
         backend.NumbaBackend.wall_pressure = original
+        boundary.SingleLayer.solid_arrays = arrays
     return sim, speeds, failed
 
 
@@ -109,6 +118,8 @@ def main(argv=None) -> int:
 
     print(line("exact wall pressure", *run(tank(a.n, a.end), a.end, exact_wall=True)))
     print(line("time.cfl = 0.5", *run(tank(a.n, 10 * a.end, **{"time.cfl": 0.5}), 10 * a.end)))
+    for f in (0.5, 2.0):
+        print(line(f"wall volume x {f:g}", *run(tank(a.n, a.end), a.end, wall_volume=f)))
     return 0
 
 
