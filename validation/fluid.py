@@ -1181,6 +1181,31 @@ def markdown(res: dict) -> str:
     return "\n".join(lines)
 
 
+def study_metadata(cmd, res, quick, wall, threads, sources, changed) -> dict:
+    """What a study's results file records of its run: the command, the sections, the
+    versions, the machine, the date and the solver sources (and those that changed while it
+    ran)."""
+    import numba
+
+    import rigidsph
+
+    return {
+        "command": cmd,
+        "sections": sorted(res),
+        "quick": quick,
+        "wall_s": wall,
+        "threads": threads,
+        "rigidsph": rigidsph.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "platform": platform.platform(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "sources": sources,
+        "sources_changed_during_run": changed,
+    }
+
+
 def source_fingerprint() -> dict:
     """sha256 (first 12 hex digits) and mtime of every solver source file: the code version
     the numbers belong to (other engineers edit the solver while studies run)."""
@@ -1249,24 +1274,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jpath = out / "fluid_results.json"
     old = json.loads(jpath.read_text()) if (only and jpath.exists()) else {}
-    import rigidsph
 
     data = {**old, **_strip(res)}
-    run_meta = {
-        "command": cmd,
-        "sections": sorted(res),
-        "quick": a.quick,
-        "wall_s": wall,
-        "threads": a.threads,
-        "rigidsph": rigidsph.__version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "platform": platform.platform(),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "sources": src_before,
-        "sources_changed_during_run": changed,
-    }
+    run_meta = study_metadata(cmd, res, a.quick, wall, a.threads, src_before, changed)
     runs = old.get("meta", {}).get("runs", []) if only else []
     data["meta"] = {"runs": [*runs, run_meta]}
     jpath.write_text(json.dumps(data, indent=1))

@@ -42,7 +42,6 @@ import copy
 import importlib.util
 import json
 import math
-import platform
 import sys
 import time
 from pathlib import Path
@@ -1157,8 +1156,6 @@ def main(argv=None) -> int:
         return 0
     import numba
 
-    import rigidsph
-
     numba.set_num_threads(a.threads)
     cmd = (
         "python validation/fluid3d.py"
@@ -1177,21 +1174,7 @@ def main(argv=None) -> int:
     )
     if changed:
         print("WARNING: solver sources changed during the study: " + ", ".join(changed))
-    run_meta = {
-        "command": cmd,
-        "sections": sorted(res),
-        "quick": a.quick,
-        "wall_s": wall,
-        "threads": a.threads,
-        "rigidsph": rigidsph.__version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "platform": platform.platform(),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "sources": src_before,
-        "sources_changed_during_run": changed,
-    }
+    run_meta = F2.study_metadata(cmd, res, a.quick, wall, a.threads, src_before, changed)
     out.mkdir(parents=True, exist_ok=True)
     # merged into what is there when only some studies ran (read just before writing: several
     # ``--only`` runs may finish into the same folder)
