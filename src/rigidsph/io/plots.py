@@ -463,7 +463,10 @@ def _sections_figure(pts, pdata, values, fluid, time, field, case):
     axes = fig.subplots(1, 2, width_ratios=ratios)
     masks = [section_mask(pts, nrm, fluid, dx, 0.5 * (lo[nrm] + hi[nrm])) for *_, nrm in planes]
     shown = np.concatenate([values[m & fluid] for m, _ in masks])
-    norm = Normalize(*(float(shown.min()), float(shown.max())) if shown.size else (0.0, 1.0))
+    vmin, vmax = (float(shown.min()), float(shown.max())) if shown.size else (0.0, 1.0)
+    if vmax <= vmin:  # a uniform field (fluid at rest): a scale just above it, not ±0.1
+        vmax = vmin + max(abs(vmin), 1.0) * 1e-12
+    norm = Normalize(vmin, vmax)
     drawn = []
     for ax, (h, v, nrm), (mask, c) in zip(axes, planes, masks, strict=True):
         f, b = mask & fluid, mask & ~fluid
@@ -486,7 +489,7 @@ def _sections_figure(pts, pdata, values, fluid, time, field, case):
         ax.set_xlabel(f"{AXES[h]} [{unit}]")
         ax.set_ylabel(f"{AXES[v]} [{unit}]")
         where = f"{AXES[nrm]} = {scale * c:.4g} {unit}"
-        ax.set_title(f"{AXES[h]}–{AXES[v]} plane at {where}", fontsize="medium")
+        ax.set_title(f"{AXES[h]}–{AXES[v]} plane\nat {where}", fontsize="medium")
     fig.colorbar(sc, ax=list(axes), label=FIELD_LABELS.get(field, f"{field} [–]"), shrink=0.9)
     label = "|velocity|" if field == "speed" else field
     fig.suptitle(f"{label} at t = {time:.4g} s" if time is not None else label)
