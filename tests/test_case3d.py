@@ -77,3 +77,21 @@ def test_back_and_front_are_not_sides_of_a_2d_box():
     assert str(err.value).endswith(
         "domain.walls[2] = 'front': must be one of 'left', 'right', 'bottom', 'top'"
     )
+
+
+def test_3d_single_layer_under_gravity_warns_of_the_known_instability():
+    # docs/validation.md, "Hydrostatic tank in 3-D": the mode grows ×1.007 per step at 10³
+    tank = {
+        "case.dimension": 3,
+        "domain.lower": [0.0, 0.0, 0.0],
+        "domain.upper": [0.01, 0.01, 0.01],
+        "gravity.acceleration": [0.0, -9.81, 0.0],
+        "resolution.dx": 1e-3,
+    }
+    case = Case.from_toml(bundled_case_file("hydrostatic"), overrides=tank)
+    assert any("known instability of 3-D single-layer walls" in w for w in case.warnings)
+    ghost = Case.from_toml(
+        bundled_case_file("hydrostatic"), overrides=tank | {"numerics.boundary": "static_ghost"}
+    )
+    assert not any("instability" in w for w in ghost.warnings)
+    assert not any("instability" in w for w in _duct({}).warnings)  # no gravity

@@ -246,7 +246,7 @@ def test_tank_short(record_property):
     strict=True,
     reason="3-D single-layer tank: a mode growing by ×1.007 per step (at "
     "10³, 15³ and 20³; also between two plane walls without edges or corners; faster in time "
-    "at a smaller Δt, not seen at time.cfl = 0.5; damped by 10 × the viscosity; absent with "
+    "at a smaller Δt, delayed to t = 0.18 s at time.cfl = 0.5; damped by 10 × the viscosity; absent with "
     "static ghosts). Measured at 10³, t = 0.05 s: "
     "max |P − P_exact| = 1.06e-2 ρ0 g H, max |V| = 1.17e-3 m/s (docs/validation.md, "
     "hydrostatic tank in 3-D)",

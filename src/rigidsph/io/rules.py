@@ -414,10 +414,29 @@ def reference_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: l
 
 BODIES = SECTIONS["bodies"]
 
+
+def numerics_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
+    """A warning where a case meets a known defect: 3-D single-layer walls with gravity in the
+    fluid (docs/validation.md, "Hydrostatic tank in 3-D")."""
+    n, dom, grav = r["numerics"], r["domain"], r["gravity"]
+    if not (ctx["dim"] == 3 and ok(n["boundary"], grav["acceleration"], grav["in_fluid"])):
+        return
+    walled = bool(dom.get("walls")) or bool(r.get("surfaces"))
+    g = grav["acceleration"]
+    if n["boundary"] == "single_layer" and walled and grav["in_fluid"] and any(g):
+        warnings.append(
+            "numerics.boundary = 'single_layer' in 3-D with gravity in the fluid: a known "
+            "instability of 3-D single-layer walls, a mode next to the walls that grows by "
+            "about 0.7 % per step in a hydrostatic tank (docs/validation.md, 'Hydrostatic tank "
+            "in 3-D'); 'static_ghost' does not show it but is first-order accurate"
+        )
+
+
 RULES = {
     "domain": domain_rule,
     "curves": curves_rule,
     "surfaces": surfaces_rule,
+    "numerics": numerics_rule,
     "bodies": bodies_rule,
     "output": output_rule,
     "reference": reference_rule,
