@@ -57,6 +57,7 @@ def test_good_case_resolves_with_defaults():
     assert r["numerics"] == {
         "boundary": "single_layer",
         "modified_continuity": True,
+        "continuity_filter": 1.0,
         "shifting": True,
         "shifting_beta": 0.02,
         "jitter": 0.05,

@@ -88,10 +88,14 @@ def test_3d_single_layer_under_gravity_warns_of_the_known_instability():
         "gravity.acceleration": [0.0, -9.81, 0.0],
         "resolution.dx": 1e-3,
     }
-    case = Case.from_toml(bundled_case_file("hydrostatic"), overrides=tank)
-    assert any("known instability of 3-D single-layer walls" in w for w in case.warnings)
-    ghost = Case.from_toml(
-        bundled_case_file("hydrostatic"), overrides=tank | {"numerics.boundary": "static_ghost"}
-    )
-    assert not any("instability" in w for w in ghost.warnings)
-    assert not any("instability" in w for w in _duct({}).warnings)  # no gravity
+
+    def warned(overrides: dict) -> bool:
+        case = Case.from_toml(bundled_case_file("hydrostatic"), overrides=tank | overrides)
+        return any("3-D single-layer walls have a mode that grows" in w for w in case.warnings)
+
+    assert warned({})
+    assert warned({"numerics.continuity_filter": 4.0})  # the setting is both keys
+    assert not warned({"numerics.boundary": "static_ghost"})
+    # the setting that holds the tank at rest (python validation/tank3d_mode.py --filter)
+    assert not warned({"numerics.continuity_filter": 4.0, "resolution.h_factor": 2.3})
+    assert not any("grows" in w for w in _duct({}).warnings)  # no gravity

@@ -17,7 +17,7 @@ import numpy as np
 
 from rigidsph.io.errors import CaseError
 from rigidsph.io.expressions import compile_expression, evaluate_checked
-from rigidsph.io.schema import AXES, SECTIONS, SUPPORTED_DIMENSIONS, sides
+from rigidsph.io.schema import AXES, SECTIONS, SUPPORTED_DIMENSIONS, sides, stored_value
 from rigidsph.io.validate import INVALID, Problems, ok
 
 
@@ -415,20 +415,28 @@ def reference_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: l
 BODIES = SECTIONS["bodies"]
 
 
+STABLE_3D_WALLS = {"numerics.continuity_filter": 4.0, "resolution.h_factor": 2.3}
+
+
 def numerics_rule(r: dict, raw: Any, ctx: dict, problems: Problems, warnings: list[str]) -> None:
     """A warning where a case meets a known defect: 3-D single-layer walls with gravity in the
-    fluid (docs/validation.md, "Hydrostatic tank in 3-D")."""
+    fluid (docs/validation.md, "Hydrostatic tank in 3-D"), unless it uses the setting that
+    holds the 3-D tank at rest (STABLE_3D_WALLS)."""
     n, dom, grav = r["numerics"], r["domain"], r["gravity"]
-    if not (ctx["dim"] == 3 and ok(n["boundary"], grav["acceleration"], grav["in_fluid"])):
+    need = (n["boundary"], n["continuity_filter"], grav["acceleration"], grav["in_fluid"])
+    if not (ctx["dim"] == 3 and ok(*need, r["resolution"]["h_factor"])):
         return
     walled = bool(dom.get("walls")) or bool(r.get("surfaces"))
     g = grav["acceleration"]
-    if n["boundary"] == "single_layer" and walled and grav["in_fluid"] and any(g):
+    stable = all(stored_value(r, *k.split(".")) == v for k, v in STABLE_3D_WALLS.items())
+    if n["boundary"] == "single_layer" and walled and grav["in_fluid"] and any(g) and not stable:
+        fix = " and ".join(f"{k} = {v:g}" for k, v in STABLE_3D_WALLS.items())
         warnings.append(
-            "numerics.boundary = 'single_layer' in 3-D with gravity in the fluid: a known "
-            "instability of 3-D single-layer walls, a mode next to the walls that grows by "
-            "about 0.7 % per step in a hydrostatic tank (docs/validation.md, 'Hydrostatic tank "
-            "in 3-D'); 'static_ghost' does not show it but is first-order accurate"
+            "numerics.boundary = 'single_layer' in 3-D with gravity in the fluid: with the "
+            "default settings 3-D single-layer walls have a mode that grows by about 0.7 % per "
+            f"step in a hydrostatic tank; {fix} hold the tank at rest (docs/validation.md, "
+            "'Hydrostatic tank in 3-D'), and 'static_ghost' does not show it but is "
+            "first-order accurate"
         )
 
 

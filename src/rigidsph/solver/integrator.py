@@ -109,8 +109,10 @@ class Stepper:
         be.pressure(w, nl)
         t0 = tm.add("pressure_pass", t0)
 
+        dt_filter = dt * pr.continuity_filter  # the Δt of M9's smoothing term
+
         def rates(lo, hi, modified, momentum):
-            be.rates(w, nl, stage, lo, hi, dt, modified, momentum)
+            be.rates(w, nl, stage, lo, hi, dt_filter, modified, momentum)
 
         rates(0, s.nf, pr.modified_continuity, True)
         self.boundary.solid_rates(self, rates)

@@ -61,6 +61,7 @@ class Params:
     body_force: np.ndarray
     boundary: str
     modified_continuity: bool
+    continuity_filter: float  # factor on Δt in the modified continuity term (M9)
     shifting: bool
     beta: float
     cfl: float

@@ -89,6 +89,20 @@ NUMERICS = Section(
             param="modified_continuity",
         ),
         Key(
+            "continuity_filter",
+            "number",
+            "factor on the time step Δt that scales the pressure-smoothing term of the "
+            "modified continuity equation (M9); 1 is the paper's. Larger values damp the "
+            "growing mode of 3-D single-layer walls under gravity (docs/validation.md, "
+            "hydrostatic tank in 3-D)",
+            default=1.0,
+            gt=0.0,
+            le=4.0,
+            valid="above 4 the term itself goes unstable (8 stopped the 3-D tank within 24 steps)",
+            param="continuity_filter",
+            legacy=1.0,
+        ),
+        Key(
             "shifting",
             "boolean",
             "particle shifting against clustering",
