@@ -261,3 +261,22 @@ def test_tank_stays_at_rest(record_property):
     _report(record_property, "tank_10_0.05_max_speed", f["max_speed"])
     assert f["err_fluid"] <= 0.005
     assert f["max_speed"] <= 1e-4
+
+
+def test_tank_stays_at_rest_with_the_stronger_filter(record_property):
+    """The same closed 10³ cube for 0.05 s with the setting that holds it at rest
+    (``numerics.continuity_filter = 4``, ``resolution.h_factor = 2.3``; docs/validation.md,
+    hydrostatic tank in 3-D, finding 4; the defaults fail this, the xfail above). Reference: the
+    EOS-consistent hydrostatic law; the targets of the test above, P within 0.5 % of ρ0 g H and
+    |V| ≤ 1e-4 m/s. The 20³ tank at this setting: P within 5.9e-6 ρ0 g H, |V| 2.4e-6 m/s
+    (`python validation/tank3d_mode.py --filter`)."""
+    sys.path.insert(0, str(ROOT / "validation"))
+    import tank3d_mode as M
+
+    setting = {"numerics.continuity_filter": 4.0, "resolution.h_factor": 2.3}
+    _, speeds, note, err = M.run(M.tank(10, 0.05, **setting), 0.05)
+    assert err is not None, note  # None: the run stopped unstable
+    _report(record_property, "tank_10_filter4_max_speed", max(speeds))
+    _report(record_property, "tank_10_filter4_err", err)
+    assert err <= 0.005
+    assert max(speeds) <= 1e-4

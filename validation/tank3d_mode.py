@@ -78,7 +78,7 @@ def run(r: dict, end: float, exact_wall: bool = False, wall_volume: float = 1.0)
     try:
         sim = Simulation(r)
         s = sim.system
-        speeds, note = [], None
+        speeds, note, p_err = [], None, None
         try:
             for t in np.linspace(end / 5, end, 5):
                 sim.advance(t)
@@ -91,10 +91,10 @@ def run(r: dict, end: float, exact_wall: bool = False, wall_volume: float = 1.0)
     finally:
         backend.NumbaBackend.wall_pressure = original
         boundary.SingleLayer.solid_arrays = arrays
-    return sim, speeds, note
+    return sim, speeds, note, p_err
 
 
-def line(name: str, sim, speeds, note) -> str:
+def line(name: str, sim, speeds, note, p_err=None) -> str:
     v = ", ".join(f"{x:.1e}" for x in speeds)
     return f"{name}: {sim.step_count} steps, max |V| [m/s] = {v}" + (f"; {note}" if note else "")
 
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
         return filter_study(a.n, a.end)
     dx = H / a.n
 
-    sim, speeds, note = run(tank(a.n, a.end), a.end)
+    sim, speeds, note, _ = run(tank(a.n, a.end), a.end)
     print(line("default", sim, speeds, note))
     s = sim.system
     x, v = s.x[: s.nf], s.v[: s.nf]
