@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
 import numba
 import pytest
+from hypothesis import settings
 
 from rigidsph.solver import threadpool
+
+# property tests draw the same examples on every run, so that CI is reproducible;
+# HYPOTHESIS_PROFILE=explore draws new ones (and more) to look for counterexamples
+settings.register_profile("deterministic", derandomize=True)
+settings.register_profile("explore", derandomize=False, max_examples=400)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 # the threads as a run sets them up (the OpenMP layer, the wait policy), before any test
 # starts them with a kernel of its own: importing the package configures nothing

@@ -871,7 +871,6 @@ def small_walled_cloud(dim, rng, jitter, corner, theta, delta=0.1):
     max_examples=40,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
-    derandomize=True,  # the same 40 clouds on every run (CI); new ones: HYPOTHESIS_SEED / -p
 )
 @given(walled_lattices())
 @example((3, 0.0, 2000, np.linspace(-1.0, 1.0, 13), False, 0.0))  # a rim with B̂ singular
