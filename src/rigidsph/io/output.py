@@ -207,6 +207,28 @@ def read_bodies_csv(path: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]
     return out
 
 
+def snapshot_arrays(x, fields: dict, dim: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The points (n, 3) and point fields of a snapshot as both writers store them: positions
+    and (n, dim) vectors padded to 3 components (z = 0 in 2-D), booleans as uint8."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != dim:
+        raise ValueError(f"positions must have shape (n, {dim}), got {x.shape}")
+    n = x.shape[0]
+    points = np.zeros((n, 3))
+    points[:, :dim] = x
+    point_data = {}
+    for name, arr in fields.items():
+        arr = np.asarray(arr)
+        if arr.shape[0] != n:
+            raise ValueError(f"field {name!r} has {arr.shape[0]} values for {n} particles")
+        if arr.dtype == np.bool_:
+            arr = arr.astype(np.uint8)
+        if arr.ndim == 2 and arr.shape[1] == dim < 3:
+            arr = np.hstack([arr, np.zeros((n, 3 - dim), dtype=arr.dtype)])
+        point_data[name] = np.ascontiguousarray(arr)
+    return points, point_data
+
+
 class SnapshotWriter:
     """Particle snapshots ``snapshots/particles_{index:05d}.vtu`` plus ``particles.pvd``.
 
@@ -234,29 +256,11 @@ class SnapshotWriter:
     def filename(index: int) -> str:
         return f"particles_{index:05d}.vtu"
 
-    def _pad(self, a: np.ndarray, n: int) -> np.ndarray:
-        a = np.asarray(a)
-        if a.ndim == 2 and a.shape[0] == n and a.shape[1] < 3 and a.shape[1] == self.dim:
-            a = np.hstack([a, np.zeros((n, 3 - a.shape[1]), dtype=a.dtype)])
-        return a
-
     def write(self, index: int, time: float, x: np.ndarray, fields: dict[str, np.ndarray]) -> Path:
         import meshio
 
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != self.dim:
-            raise ValueError(f"positions must have shape (n, {self.dim}), got {x.shape}")
-        n = x.shape[0]
-        points = np.zeros((n, 3))
-        points[:, : self.dim] = x
-        point_data = {}
-        for name, arr in fields.items():
-            arr = np.asarray(arr)
-            if arr.shape[0] != n:
-                raise ValueError(f"field {name!r} has {arr.shape[0]} values for {n} particles")
-            if arr.dtype == np.bool_:
-                arr = arr.astype(np.uint8)
-            point_data[name] = self._pad(arr, n)
+        points, point_data = snapshot_arrays(x, fields, self.dim)
+        n = points.shape[0]
         cells = [("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))]
         mesh = meshio.Mesh(points, cells, point_data=point_data)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -372,24 +376,11 @@ class VTKHDFSeries:
     def write(self, index: int, time: float, x: np.ndarray, fields: dict[str, np.ndarray]) -> Path:
         """Append snapshot ``index`` (the next one: the file's ``first_snapshot`` plus its
         steps) at ``time`` as the file's next step."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != self.dim:
-            raise ValueError(f"positions must have shape (n, {self.dim}), got {x.shape}")
-        n = x.shape[0]
-        points = np.zeros((n, 3))
-        points[:, : self.dim] = x
-        point_data = {}
-        for name, arr in fields.items():
+        for name in fields:
             if "/" in name or "." in name:
                 raise ValueError(f"field {name!r}: VTKHDF array names cannot hold '/' or '.'")
-            arr = np.asarray(arr)
-            if arr.shape[0] != n:
-                raise ValueError(f"field {name!r} has {arr.shape[0]} values for {n} particles")
-            if arr.dtype == np.bool_:
-                arr = arr.astype(np.uint8)
-            if arr.ndim == 2 and arr.shape[1] == self.dim and self.dim < 3:
-                arr = np.hstack([arr, np.zeros((n, 3 - self.dim), dtype=arr.dtype)])
-            point_data[name] = np.ascontiguousarray(arr)
+        points, point_data = snapshot_arrays(x, fields, self.dim)
+        n = points.shape[0]
         self.dir.mkdir(parents=True, exist_ok=True)
         with self._open("a") as f:
             if "VTKHDF" not in f:
