@@ -16,8 +16,8 @@ one Numba thread. Three diagnoses, each a run of the bundled ``hydrostatic`` cas
 * ``wall_volume``: the surface particles' quadrature volume ω_b = δ³ (M2) scaled by ½ and 2;
 * ``h_factor``: the smoothing length h/δ = 2.0, 2.3, 2.4, 3.0 (default 2.6), and 2.3 to ten
   times ``--end``;
-* ``filter`` (``--filter``, run instead of the above): ``numerics.continuity_filter`` = 2
-  and 4 to five times ``--end``, 4 with h/δ = 2.3 likewise and at twice the resolution to
+* ``filter`` (``--filter``, run instead of the above): ``numerics.continuity_filter`` = 2,
+  4 and 8 to five times ``--end``, 4 with h/δ = 2.3 likewise and at twice the resolution to
   ``--end``; and what that setting costs in accuracy: the start-up square duct at 10 across
   to t = 0.125 s against its exact series (validation/fluid3d.py, ``duct_u``).
 
@@ -156,8 +156,10 @@ def duct_error(**extra) -> float:
 
 
 def filter_study(n: int, end: float) -> int:
-    for f in (2.0, 4.0):
-        r = tank(n, 5 * end, **{"numerics.continuity_filter": f})
+    for f in (2.0, 4.0, 8.0):
+        r = tank(n, 5 * end)
+        # set in the resolved case: 8 is outside the key's range (≤ 4), which this shows why
+        r["numerics"]["continuity_filter"] = f
         print(line(f"continuity_filter = {f:g}", *run(r, 5 * end)))
     both = {"numerics.continuity_filter": 4.0, "resolution.h_factor": 2.3}
     print(line("continuity_filter = 4, h/dx = 2.3", *run(tank(n, 5 * end, **both), 5 * end)))
