@@ -14,6 +14,8 @@ import numpy as np
 
 from ..io.checkpoint import DAMAGED_SUFFIX, load_latest
 from ..io.errors import SimulationError
+from ..parallel import is_root
+from ..parallel.root import on_root, simulation_class
 from . import threadpool
 from .simulation import CHECKPOINT, Interrupted, Simulation
 
@@ -40,7 +42,10 @@ def run_case(
     from ..io.runfolder import prepare_run_folder, write_case_toml
 
     out_dir = Path(out_dir)
-    resume = prepare_run_folder(out_dir, overwrite=overwrite, resume_if_exists=resume_if_exists)
+    quiet = quiet or not is_root()  # over several MPI ranks rank 0 reports
+    resume = on_root(
+        prepare_run_folder, out_dir, overwrite=overwrite, resume_if_exists=resume_if_exists
+    )
     case_warnings = emit_case_warnings(case)
     if resume:
         if not quiet:
@@ -54,10 +59,10 @@ def run_case(
             expect=case,
         )
     _threads(threads)
-    sim = Simulation(case.resolved, out_dir)
+    sim = simulation_class()(case.resolved, out_dir)
     sim.warnings = case_warnings
     sim.adjusted = case.adjusted
-    write_case_toml(out_dir, case.resolved, case.source)
+    on_root(write_case_toml, out_dir, case.resolved, case.source)
     try:
         info = sim.run(
             quiet=quiet, stop_after_steps=stop_after_steps, progress_every=progress_every
@@ -71,7 +76,7 @@ def run_case(
         raise
     _report(sim, info, quiet)
     if case.resolved["output"].get("plot", True):
-        _plots(out_dir, quiet)
+        on_root(_plots, out_dir, quiet)
     return info
 
 
@@ -103,15 +108,16 @@ def resume_run(
     from ..io.case import Case
     from ..io.runfolder import write_case_toml
 
+    quiet = quiet or not is_root()
     _threads(threads)
     out_dir = Path(out_dir)
     try:
-        arrays, meta, used, damaged = load_latest(out_dir / CHECKPOINT)
+        arrays, meta, used, damaged = on_root(load_latest, out_dir / CHECKPOINT)
     except FileNotFoundError:
         raise SimulationError(
             f"no checkpoint in {out_dir} ({CHECKPOINT} missing): nothing to resume"
         ) from None
-    fallback = _set_aside(damaged, used, meta) if damaged else None
+    fallback = on_root(_set_aside, damaged, used, meta) if damaged else None
     resolved = meta["case"]
     contact_keys = {"contact.range", "contact.distance", "contact.stiffness"}
     allowed = {"time.end"} | contact_keys
@@ -133,11 +139,11 @@ def resume_run(
             .with_overrides(overrides)
             .resolved
         )
-    sim = Simulation(resolved, out_dir)
+    sim = simulation_class()(resolved, out_dir)
     sim.restore(arrays, meta)
     if fallback is not None:
         sim.checkpoint_fallbacks.append(fallback)
-    write_case_toml(out_dir, resolved)
+    on_root(write_case_toml, out_dir, resolved)
     if changed_contact:
         values = {k: resolved["contact"][k.split(".")[1]] for k in changed_contact}
         f_new = sim.stepper.contact(sim.system)[0] if sim.stepper.contact else np.zeros(1)
@@ -159,7 +165,7 @@ def resume_run(
     )
     _report(sim, info, quiet)
     if resolved["output"].get("plot", True):
-        _plots(out_dir, quiet)
+        on_root(_plots, out_dir, quiet)
     return info
 
 

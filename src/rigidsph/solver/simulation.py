@@ -48,8 +48,7 @@ class Simulation:
         self.case = resolved
         self.status, self.error = "not started", None  # run.json "status", "error"
         threadpool.ensure_started()  # before the first parallel kernel
-        self.system = build_system(resolved)
-        self.stepper = Stepper(self.system, make_contact(self.system))
+        self.system, self.stepper = self._setup(resolved)
         self.t = 0.0
         self.step_count = 0
         out = resolved["output"]
@@ -76,13 +75,27 @@ class Simulation:
         sol = self.system.solids
         self.body_ids = [int(k) for k in sol.body_indices()]
 
+    def _setup(self, resolved: dict) -> tuple:
+        """The particle system and its stepper (parallel.distributed: one rank's share)."""
+        system = build_system(resolved)
+        return system, Stepper(system, make_contact(system))
+
+    def particle_count(self) -> int:
+        """The particles of the whole run (all ranks)."""
+        return self.system.n
+
     # ------------------------------------------------------------- time step
+    def _max_norms(self) -> tuple:
+        """The largest |V| of all particles and |dV/dt| of the fluid (the last stage's)."""
+        s = self.system
+        return max_norms(s.v, s.n, self.stepper.work.dv[1], s.nf)
+
     def dt(self) -> float:
         s = self.system
         pr = s.params
         if pr.dt_fixed > 0:
             return pr.dt_fixed
-        vmax, amax = max_norms(s.v, s.n, self.stepper.work.dv[1], s.nf)
+        vmax, amax = self._max_norms()
         dt = stable_dt(pr.dx, pr.c, vmax, pr.nu, pr.cfl)
         # force criterion 0.25 √(h/|a|) for the fluid (Monaghan)
         if amax > 0:
@@ -296,24 +309,18 @@ class Simulation:
         ``progress_every`` seconds)."""
         out = self.out_dir
         out.mkdir(parents=True, exist_ok=True)
-        dim = self.system.params.dim
-        names = [self.system.solids.names[k] for k in self.body_ids]
-        if resume_meta is None:
-            csv = BodiesCSV(out / "bodies.csv", dim, names)
-        else:
-            csv = BodiesCSV(out / "bodies.csv", dim, names, resume=True)
-            csv.truncate(int(resume_meta["bodies_rows"]))
-        fmt = stored_value(self.case, "output", "format")
-        snaps = snapshot_writer(out, dim, fmt) if self.snap_interval > 0 else None
-        if snaps is not None and resume_meta is not None:
-            snaps.truncate(self.snap_index)
+        csv, snaps = self._open_outputs(out, resume_meta)
         ckpt = out / CHECKPOINT
         bar = None
         if not quiet:
             from .progress import Progress
 
             bar = Progress(
-                self.t, self.t_end, self.system.n, step=self.step_count, every=progress_every
+                self.t,
+                self.t_end,
+                self.particle_count(),
+                step=self.step_count,
+                every=progress_every,
             )
         # Ctrl-C (SIGINT) and SIGTERM (what batch schedulers send at a job's time limit) end
         # the run after the current step with a checkpoint (status "interrupted")
@@ -328,7 +335,7 @@ class Simulation:
                 signal.signal(sg, on_stop_signal)
         except ValueError:  # not in the main thread
             old = None
-        n = self.system.n
+        n = self.particle_count()
         eps_t = 1e-9 * max(self.out_interval, 1e-30)
         steps_here = 0
         import numba
@@ -397,6 +404,22 @@ class Simulation:
             csv.flush()
             self._write_run_json(time.perf_counter() - t_wall0)
         return self.summary()
+
+    def _open_outputs(self, out: Path, resume_meta: dict | None) -> tuple:
+        """The body history and the snapshot writer (None without snapshots), on resume
+        both cut back to the checkpoint."""
+        dim = self.system.params.dim
+        names = [self.system.solids.names[k] for k in self.body_ids]
+        if resume_meta is None:
+            csv = BodiesCSV(out / "bodies.csv", dim, names)
+        else:
+            csv = BodiesCSV(out / "bodies.csv", dim, names, resume=True)
+            csv.truncate(int(resume_meta["bodies_rows"]))
+        fmt = stored_value(self.case, "output", "format")
+        snaps = snapshot_writer(out, dim, fmt) if self.snap_interval > 0 else None
+        if snaps is not None and resume_meta is not None:
+            snaps.truncate(self.snap_index)
+        return csv, snaps
 
     def _outputs(self, csv, snaps, eps_t, force_row=False) -> None:
         if force_row or self.t >= self.next_out - eps_t:
