@@ -1,0 +1,294 @@
+"""Runs over several MPI ranks (rigidsph.parallel) against the single-process run.
+
+The decomposition's pieces are tested on one process; the runs launch ``mpiexec -n K
+rigidsph run`` (K = 2, 4, oversubscribed on a small machine) on a 2-D and a 3-D case with a
+free body, walls and a periodic axis cut by the slabs, and compare bodies.csv, the final
+checkpoint's fields and the last snapshot with a single-process run of the same case: equal
+to round-off. The cases set ``numerics.resort_interval`` beyond their step count, so that the
+single-process particle order stays the initial one, which is the global order a decomposed
+run gathers its outputs in (a re-sort changes the order, not the values).
+
+Largest differences measured (relative to each quantity's largest magnitude), 1 process vs
+2 and 4 ranks: bodies.csv 1.5e-12 (2-D) and 1.3e-12 (3-D); particle fields 1.4e-12 (2-D,
+pressure) and 1.0e-12 (3-D, pressure); a run over 2 ranks to half time resumed on 4 ranks
+against the uninterrupted single-process run: of the same order. The tolerance is 1e-10.
+
+Skipped, with the reason, where mpi4py or mpiexec is missing (``pip install "rigidsph[mpi]"``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rigidsph.io.errors import CaseError
+from rigidsph.parallel import decomposition as dc
+from rigidsph.parallel.distributed import refuse_unsupported
+
+ROOT = Path(__file__).resolve().parents[1]
+TOL = 1e-10  # relative to each quantity's largest magnitude
+
+CASE_2D = """\
+[case]
+name = "mpi2d"
+
+[domain]
+lower = [0.0, 0.0]
+upper = [0.008, 0.004]
+periodic = [true, false]
+
+[fluid]
+viscosity = 0.01
+sound_speed = 1.0
+
+[resolution]
+dx = 2.5e-4
+
+[time]
+end = {end}
+
+[[bodies]]
+name = "disk"
+shape = "disk"
+radius = 0.001
+center = [0.0039, 0.0021]
+density = 1250.0
+velocity = [0.002, 0.0]
+
+[numerics]
+resort_interval = 1000000
+
+[output]
+interval = 0.00025
+snapshot_interval = 0.00075
+checkpoint_interval = 0.00075
+plot = false
+"""
+
+CASE_3D = """\
+[case]
+name = "mpi3d"
+dimension = 3
+
+[domain]
+lower = [0.0, 0.0, 0.0]
+upper = [0.0048, 0.0024, 0.0024]
+periodic = [true, false, false]
+
+[fluid]
+viscosity = 0.01
+sound_speed = 1.0
+
+[resolution]
+dx = 2.0e-4
+
+[time]
+end = 0.0004
+
+[[bodies]]
+name = "ball"
+shape = "sphere"
+radius = 0.0008
+center = [0.0023, 0.0012, 0.0012]
+density = 1250.0
+velocity = [0.002, 0.0, 0.0]
+angular_velocity = [0.0, 0.0, 1.0]
+
+[numerics]
+resort_interval = 1000000
+
+[output]
+interval = 0.0001
+snapshot_interval = 0.0004
+checkpoint_interval = 0.0004
+plot = false
+"""
+
+
+# ------------------------------------------------------------- one process
+def test_weighted_cuts_balance_the_counts():
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(0, 1, 3000), rng.uniform(0, 0.25, 3000)])  # dense left
+    counts = dc.histogram(x, 0.0, 1.0)
+    cuts = dc.weighted_cuts(counts, 0.0, 1.0, 4, 0.05)
+    per = np.bincount(dc.owner(x, cuts, 0.0), minlength=4)
+    assert cuts[0] == 0.0 and cuts[-1] == 1.0 and np.all(np.diff(cuts) >= 0.05)
+    assert dc.imbalance(per) < 1.01  # bins of 1/4096: within a bin's share
+
+
+def test_too_many_ranks_for_the_axis_is_refused():
+    with pytest.raises(ValueError, match=r"5 MPI ranks need slabs at least 0.25 m wide.*at most 4"):
+        dc.weighted_cuts(np.ones(8), 0.0, 1.0, 5, 0.25)
+
+
+def test_periodic_owner_and_halo():
+    cuts = np.array([0.0, 0.5, 1.0])
+    assert list(dc.owner(np.array([-0.1, 0.2, 0.7, 1.05]), cuts, 1.0)) == [1, 0, 1, 0]
+    x = np.array([0.02, 0.3, 0.52, 0.97])
+    # rank 0's slab [0, 0.5) with reach 0.05 across the periodic end: 0.52 and 0.97
+    near = dc.near_slab(x, 0.0, 0.5, 0.05, 1.0, True, False)
+    assert list(near) == [True, True, True, True]
+    assert list(dc.near_slab(x, 0.5, 1.0, 0.05, 1.0, False, True)) == [True, False, True, True]
+    # not periodic: the end slabs are open outwards
+    assert list(dc.near_slab(np.array([-1.0, 0.6]), 0.0, 0.5, 0.05, 0.0, True, False)) == [
+        True,
+        False,
+    ]
+
+
+def test_static_ghost_is_refused_over_several_ranks():
+    with pytest.raises(CaseError, match=r"numerics.boundary = 'static_ghost'.*'single_layer'"):
+        refuse_unsupported({"numerics": {"boundary": "static_ghost"}}, 2)
+
+
+# ---------------------------------------------------------------- MPI runs
+def _mpiexec() -> str | None:
+    exe = Path(sys.executable).with_name("mpiexec")
+    return str(exe) if exe.exists() else shutil.which("mpiexec")
+
+
+def _mpi_missing() -> str | None:
+    try:
+        import mpi4py  # noqa: F401
+    except ImportError:
+        return 'mpi4py is not installed (pip install "rigidsph[mpi]")'
+    if _mpiexec() is None:
+        return "no mpiexec on PATH or beside the Python executable"
+    return None
+
+
+needs_mpi = pytest.mark.skipif(_mpi_missing() is not None, reason=str(_mpi_missing()))
+
+
+def _rigidsph(ranks: int, *args, check: bool = True) -> subprocess.CompletedProcess:
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    for var in ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
+        env.pop(var, None)  # a test run under a launcher must not pass it on
+    cmd = [sys.executable, "-m", "rigidsph.cli", *args]
+    if ranks > 1:
+        cmd = [_mpiexec(), "-n", str(ranks), *cmd]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    if check:
+        assert res.returncode == 0, res.stdout + res.stderr
+    return res
+
+
+def _run(tmp: Path, text: str, ranks: int, name: str) -> Path:
+    case = tmp / f"{name}.toml"
+    case.write_text(text)
+    out = tmp / name
+    _rigidsph(ranks, "run", str(case), "--out", str(out), "--quiet")
+    return out
+
+
+def _bodies(path: Path) -> dict:
+    import pandas as pd
+
+    df = pd.read_csv(path / "bodies.csv")
+    return {c: df[c].to_numpy(float) for c in df.columns if c != "body"}
+
+
+def _family(col: str) -> str:
+    """Columns compared on one scale: position, orientation, velocity, rate, force, torque."""
+    if col in ("x", "y", "z"):
+        return "x"
+    if col == "theta" or col.startswith("q"):
+        return "q"
+    if col.startswith("v"):
+        return "v"
+    if col == "omega" or col in ("wx", "wy", "wz"):
+        return "w"
+    if col.startswith("f"):
+        return "f"
+    if col.startswith("t") and col != "time":
+        return "t"
+    return col
+
+
+def _largest_bodies_difference(a: Path, b: Path) -> float:
+    A, B = _bodies(a), _bodies(b)
+    assert A.keys() == B.keys() and all(A[k].shape == B[k].shape for k in A)
+    scale: dict = {}
+    for k, v in A.items():
+        scale[_family(k)] = max(scale.get(_family(k), 0.0), float(np.abs(v).max()))
+    return max(float(np.abs(A[k] - B[k]).max()) / max(scale[_family(k)], 1e-300) for k in A)
+
+
+def _checkpoint(path: Path) -> dict:
+    from rigidsph.io.checkpoint import load_latest
+
+    arrays, meta, _, _ = load_latest(path / "checkpoint.h5")
+    return arrays
+
+
+def _largest_field_difference(a: Path, b: Path) -> float:
+    A, B = _checkpoint(a), _checkpoint(b)
+    worst = 0.0
+    for k in ("p_x", "p_v", "p_rho", "p_p", "p_vol", "p_normal", "f_dv1", "s_center", "s_omega"):
+        x, y = np.asarray(A[k], float), np.asarray(B[k], float)
+        assert x.shape == y.shape, k
+        worst = max(worst, float(np.abs(x - y).max()) / max(float(np.abs(x).max()), 1e-300))
+    for k in ("p_solid", "p_mass", "p_ds"):  # what no step changes: identical
+        assert np.array_equal(A[k], B[k]), k
+    return worst
+
+
+def _snapshot_difference(a: Path, b: Path) -> float:
+    import rigidsph
+
+    (ta, sa), (tb, sb) = rigidsph.load(a).snapshots[-1], rigidsph.load(b).snapshots[-1]
+    assert ta == tb and sa.x.shape == sb.x.shape
+    worst = float(np.abs(sa.x - sb.x).max() / np.abs(sa.x).max())
+    for f in ("pressure", "velocity"):
+        fa, fb = np.asarray(sa[f]), np.asarray(sb[f])
+        worst = max(worst, float(np.abs(fa - fb).max() / max(np.abs(fa).max(), 1e-300)))
+    return worst
+
+
+@needs_mpi
+@pytest.mark.parametrize("dim", [2, 3])
+def test_ranks_repeat_the_single_process_run(tmp_path, dim):
+    text = CASE_2D.format(end=0.0015) if dim == 2 else CASE_3D
+    one = _run(tmp_path, text, 1, "one")
+    for ranks in (2, 4):
+        many = _run(tmp_path, text, ranks, f"ranks{ranks}")
+        assert not list(many.glob("*.rank*")), "outputs are written once, by rank 0"
+        assert _largest_bodies_difference(one, many) <= TOL
+        assert _largest_field_difference(one, many) <= TOL
+        assert _snapshot_difference(one, many) <= TOL
+        import json
+
+        mpi = json.loads((many / "run.json").read_text())["mpi"]
+        assert mpi["ranks"] == ranks and len(mpi["owned_particles"]) == ranks
+        assert (
+            sum(mpi["owned_particles"]) == json.loads((one / "run.json").read_text())["particles"]
+        )
+        assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["halo_bytes_per_step"] > 0
+
+
+@needs_mpi
+def test_resume_on_another_number_of_ranks(tmp_path):
+    """A run over 2 ranks to t = 0.00075 s, resumed on 4 ranks to 0.0015 s, against one
+    uninterrupted process: bodies.csv and the fields equal to round-off."""
+    one = _run(tmp_path, CASE_2D.format(end=0.0015), 1, "one")
+    split = _run(tmp_path, CASE_2D.format(end=0.00075), 2, "split")
+    _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
+    assert _largest_bodies_difference(one, split) <= TOL
+    assert _largest_field_difference(one, split) <= TOL
+
+
+@needs_mpi
+def test_more_ranks_than_slabs_is_refused(tmp_path):
+    case = tmp_path / "short.toml"
+    # h = 2.6 dx = 0.65 mm: three slabs fit along 2.4 mm, four do not
+    text = CASE_2D.format(end=0.0005).replace("[0.008, 0.004]", "[0.0024, 0.002]")
+    case.write_text(text.split("[[bodies]]")[0] + "[numerics]" + text.split("[numerics]")[1])
+    res = _rigidsph(4, "run", str(case), "--out", str(tmp_path / "short"), check=False)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "4 MPI ranks need slabs at least" in res.stderr + res.stdout
