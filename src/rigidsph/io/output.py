@@ -3,6 +3,8 @@
 Files in a run folder::
 
     bodies.csv                  one row per body per output time (BodiesCSV)
+    bodies.h5                   the same values in HDF5, ``output.body_history = "hdf5"`` or
+                                ``"both"`` (BodiesHDF5, through h5py)
     snapshots/particles_NNNNN.vtu   particle snapshots, ``output.format = "vtu"`` (SnapshotWriter,
                                 through meshio)
     snapshots/particles.pvd     ParaView collection of the VTU snapshots with their times
@@ -206,6 +208,215 @@ def read_bodies_csv(path: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]
         arr = np.array(data, dtype=np.float64).reshape(-1, len(numeric))
         out[name] = {c: arr[:, j].copy() for j, c in enumerate(numeric)}
     return out
+
+
+class BodiesHDF5:
+    """Writer of ``bodies.h5``, the compact body history (``output.body_history``): the values
+    of ``bodies.csv`` in HDF5, through h5py.
+
+    The file holds ``time`` (times,), ``body`` (the body names, (bodies,)) and one dataset of
+    shape (times, bodies) per numeric column of ``bodies.csv`` (:func:`bodies_columns`), all
+    float64, chunked and gzip-compressed (with the shuffle filter); its root's attributes
+    ``columns`` (the columns of ``bodies.csv``) and ``dim``. :meth:`append` buffers a row of
+    every body per output time; the buffer is written, growing the datasets, when it holds
+    ``chunk`` times and on :meth:`flush` (before every checkpoint and at the end of a run),
+    the file closed after each write so that it is complete between writes.
+
+    The same interface as :class:`BodiesCSV`: ``resume=True`` continues an existing file
+    (checking its columns and bodies), :meth:`truncate` keeps the first ``ntimes`` output times
+    (those of the checkpoint being resumed), so that a resumed run holds the same values as an
+    uninterrupted one. ``rows_written`` counts rows as bodies.csv does (bodies per time),
+    ``times_written`` the output times. A file that cannot be read raises
+    :class:`~rigidsph.io.errors.SimulationError` naming it.
+    """
+
+    FILENAME = "bodies.h5"
+    CHUNK_VALUES = 1 << 12  # values per chunk of a column: chunk rows = this / bodies
+
+    def __init__(
+        self, path: str | os.PathLike, dim: int, body_names: Sequence[str], resume: bool = False
+    ):
+        self.path = Path(path)
+        self.dim = dim
+        self.body_names = [str(n) for n in body_names]
+        self.columns = bodies_columns(dim)
+        self.numeric = self.columns[2:]
+        nb = max(len(self.body_names), 1)
+        self.chunk = max(1, min(1024, self.CHUNK_VALUES // nb))
+        self._times: list[float] = []
+        self._rows: list[np.ndarray] = []
+        if resume and self.path.exists():
+            with _open_h5(self.path, "r") as f:
+                self._check(f)
+                self.times_written = int(f["time"].shape[0])
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._create()
+            self.times_written = 0
+
+    @property
+    def rows_written(self) -> int:
+        return (self.times_written + len(self._times)) * len(self.body_names)
+
+    def _create(self) -> None:
+        import h5py
+
+        tmp = self.path.with_name(f".{self.path.name}.tmp{os.getpid()}")
+        nb = len(self.body_names)
+        with h5py.File(tmp, "w", fs_strategy="fsm", fs_persist=True) as f:
+            f.attrs["columns"] = np.array(self.columns, dtype=h5py.string_dtype())
+            f.attrs["dim"] = np.int64(self.dim)
+            f.create_dataset("body", data=np.array(self.body_names, dtype=h5py.string_dtype()))
+            opts = {"compression": "gzip", "shuffle": True}
+            f.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
+                             chunks=(self.chunk,), **opts)  # fmt: skip
+            for c in self.numeric:
+                f.create_dataset(c, shape=(0, nb), maxshape=(None, nb), dtype=np.float64,
+                                 chunks=(self.chunk, max(nb, 1)), **opts)  # fmt: skip
+        os.replace(tmp, self.path)
+
+    def _check(self, f) -> None:
+        cols = [str(c) for c in np.asarray(f.attrs.get("columns", [])).astype(str)]
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["body"][...]]
+        if cols != self.columns or names != self.body_names:
+            raise ValueError(
+                f"{self.path}: its columns or bodies are not those of this {self.dim}-D run "
+                f"({len(names)} bodies, {len(cols)} columns; the run has "
+                f"{len(self.body_names)} bodies, {len(self.columns)} columns)"
+            )
+
+    def append(self, time: float, rows: np.ndarray) -> None:
+        """Buffer one output time: ``rows`` (nbodies, ncols) in column order."""
+        rows = np.asarray(rows, dtype=np.float64)
+        nb = len(self.body_names)
+        if rows.ndim == 1 and nb == 1:
+            rows = rows[None, :]
+        if rows.shape != (nb, len(self.numeric)):
+            raise ValueError(f"rows must have shape ({nb}, {len(self.numeric)}), got {rows.shape}")
+        self._times.append(float(time))
+        self._rows.append(rows.copy())
+        if len(self._times) >= self.chunk:
+            self._write()
+
+    def _write(self) -> None:
+        if not self._times:
+            return
+        block = np.stack(self._rows)  # (times, bodies, columns)
+        with _open_h5(self.path, "a") as f:
+            k = int(f["time"].shape[0])
+            m = len(self._times)
+            f["time"].resize(k + m, axis=0)
+            f["time"][k:] = np.asarray(self._times)
+            for j, c in enumerate(self.numeric):
+                f[c].resize(k + m, axis=0)
+                f[c][k:] = block[:, :, j]
+        self.times_written += m
+        self._times, self._rows = [], []
+
+    def flush(self) -> None:
+        self._write()
+
+    def truncate(self, ntimes: int) -> None:
+        """Keep the first ``ntimes`` output times; later appends follow them."""
+        self._times, self._rows = [], []
+        if ntimes < 0 or ntimes > self.times_written:
+            raise ValueError(
+                f"{self.path}: cannot keep {ntimes} output times, file has {self.times_written}"
+            )
+        if ntimes == self.times_written:
+            return
+        with _open_h5(self.path, "a") as f:
+            for c in ("time", *self.numeric):
+                f[c].resize(ntimes, axis=0)
+        self.times_written = int(ntimes)
+
+    def close(self) -> None:
+        self._write()
+
+    def __enter__(self) -> BodiesHDF5:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _open_h5(path: Path, mode: str):
+    """A body history opened with h5py; a damaged one raises SimulationError naming it."""
+    import h5py
+
+    from rigidsph.io.errors import SimulationError
+
+    try:
+        return h5py.File(path, mode)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise SimulationError(f"{path} cannot be read as a body history ({exc})") from None
+
+
+def read_bodies_h5(path: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]:
+    """Read ``bodies.h5`` into ``{body name: {column: float array}}`` (``time`` included), as
+    :func:`read_bodies_csv` reads ``bodies.csv``."""
+    with _open_h5(Path(path), "r") as f:
+        cols = [str(c) for c in np.asarray(f.attrs["columns"]).astype(str)]
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["body"][...]]
+        time = np.asarray(f["time"][...], dtype=np.float64)
+        data = {c: np.asarray(f[c][...], dtype=np.float64) for c in cols[2:]}
+    return {
+        name: {"time": time.copy(), **{c: data[c][:, b].copy() for c in cols[2:]}}
+        for b, name in enumerate(names)
+    }
+
+
+def read_body_history(out_dir: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]:
+    """The body history of a run folder, ``{body name: {column: float array}}``: ``bodies.h5``
+    where the run wrote it (``output.body_history``), else ``bodies.csv``."""
+    out_dir = Path(out_dir)
+    h5 = out_dir / BodiesHDF5.FILENAME
+    if h5.exists():
+        return read_bodies_h5(h5)
+    return read_bodies_csv(out_dir / "bodies.csv")
+
+
+class BodyHistory:
+    """The body history writers that ``output.body_history`` (``"csv"``, ``"hdf5"`` or
+    ``"both"``) asks for, in ``out_dir``, with the interface of each: :meth:`append`,
+    :meth:`flush`, :meth:`truncate` (to ``ntimes`` output times), ``rows_written`` and
+    ``times_written``."""
+
+    def __init__(self, out_dir, dim: int, body_names, mode: str = "csv", resume: bool = False):
+        if mode not in ("csv", "hdf5", "both"):
+            raise ValueError(f"output.body_history = {mode!r}: valid are 'csv', 'hdf5', 'both'")
+        out_dir = Path(out_dir)
+        self.nbodies = len(body_names)
+        self.writers: list = []
+        if mode in ("csv", "both"):
+            self.writers.append(BodiesCSV(out_dir / "bodies.csv", dim, body_names, resume))
+        if mode in ("hdf5", "both") and self.nbodies:
+            self.writers.append(BodiesHDF5(out_dir / BodiesHDF5.FILENAME, dim, body_names, resume))
+        self.times_written = 0
+
+    @property
+    def rows_written(self) -> int:
+        return self.times_written * self.nbodies
+
+    def append(self, time: float, rows: np.ndarray) -> None:
+        for w in self.writers:
+            w.append(time, rows)
+        self.times_written += 1
+
+    def flush(self) -> None:
+        for w in self.writers:
+            w.flush()
+
+    def truncate(self, ntimes: int) -> None:
+        for w in self.writers:
+            w.truncate(ntimes * self.nbodies if isinstance(w, BodiesCSV) else ntimes)
+        self.times_written = int(ntimes)
+
+    def close(self) -> None:
+        for w in self.writers:
+            w.close()
 
 
 def snapshot_arrays(x, fields: dict, dim: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:

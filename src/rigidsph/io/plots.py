@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from rigidsph.io.output import AXES, last_snapshot, read_bodies_csv, read_run_json, read_snapshot
+from rigidsph.io.output import AXES, last_snapshot, read_body_history, read_run_json, read_snapshot
 
 FIELD_ALIASES = {
     "pressure": ("pressure", "p", "P"),
@@ -190,9 +190,9 @@ def _legend(ax, **kw) -> None:
 
 def _read_run(out_dir: Path) -> tuple[dict, dict | None]:
     csv_path = out_dir / "bodies.csv"
-    if not csv_path.exists():
+    if not csv_path.exists() and not (out_dir / "bodies.h5").exists():
         raise FileNotFoundError(f"{csv_path} not found (is {out_dir} a run folder?)")
-    data = read_bodies_csv(csv_path)
+    data = read_body_history(out_dir)  # bodies.h5 where the run wrote it, else bodies.csv
     run_json = out_dir / "run.json"
     info = read_run_json(run_json) if run_json.exists() else {}
     case = info.get("case") if isinstance(info, dict) else None
@@ -200,7 +200,7 @@ def _read_run(out_dir: Path) -> tuple[dict, dict | None]:
 
 
 def trajectories_figure(data: dict, case: dict | None = None):
-    """y against x for every body (``data``: :func:`~rigidsph.io.output.read_bodies_csv`),
+    """y against x for every body (``data``: :func:`~rigidsph.io.output.read_body_history`),
     with the domain box, its curves and the bodies' initial outlines; in 3-D the paths
     projected on the x–z and y–z planes."""
     from matplotlib.ticker import MaxNLocator

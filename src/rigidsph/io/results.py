@@ -6,6 +6,7 @@
     run.case                      # the resolved case (dict), as run.json holds it
     run.info                      # all of run.json (status, throughput, warnings, ...)
     run.history                   # bodies.csv: a pandas DataFrame (else {body: {column: array}})
+    load_body_history(run_dir)    # the same DataFrame from bodies.h5 or bodies.csv
     t, snap = run.snapshots[-1]   # the last snapshot, read on first access (VTU or VTKHDF)
     snap.x, snap["pressure"]      # positions (n, dim) and fields as NumPy arrays
     run.plot()                    # the plots as matplotlib Figures ({file name: Figure})
@@ -24,7 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from rigidsph.io.output import read_bodies_csv, read_run_json, read_snapshot, snapshot_entries
+from rigidsph.io.output import (
+    BodiesHDF5,
+    bodies_columns,
+    read_bodies_h5,
+    read_body_history,
+    read_run_json,
+    read_snapshot,
+    snapshot_entries,
+)
 
 
 class Snapshot:
@@ -155,6 +164,38 @@ def _history_frame(path: Path):
     return pd.read_csv(io.StringIO(text), dtype={"body": str})
 
 
+def load_body_history(run_dir: str | os.PathLike):
+    """The body history of run folder ``run_dir`` as a pandas DataFrame with the columns of
+    ``bodies.csv`` (``time``, ``body``, ``x``, ``y``, …) and its rows (one per body per output
+    time, time-major, the bodies in their order): read from ``bodies.h5`` where the run wrote
+    it (``output.body_history = "hdf5"`` or ``"both"``), else from ``bodies.csv``. The values
+    are those of ``bodies.csv`` exactly (it writes 17 significant digits). pandas'
+    ``read_hdf`` is not needed (nor PyTables): the file is read with h5py."""
+    import pandas as pd
+
+    run_dir = Path(run_dir)
+    h5 = run_dir / BodiesHDF5.FILENAME
+    if not h5.exists():
+        csv = run_dir / "bodies.csv"
+        if not csv.exists():
+            raise FileNotFoundError(f"{run_dir} holds no body history (bodies.h5, bodies.csv)")
+        return _history_frame(csv)
+    hist = read_bodies_h5(h5)
+    names = list(hist)
+    if not names:
+        dim = int(read_run_json(run_dir / "run.json")["case"]["case"].get("dimension", 2))
+        return pd.DataFrame({c: [] for c in bodies_columns(dim)})
+    cols = [c for c in next(iter(hist.values())) if c != "time"]
+    t = hist[names[0]]["time"]
+    frame = {
+        "time": np.repeat(t, len(names)),
+        "body": np.tile(np.array(names, dtype=object), len(t)),
+    }
+    for c in cols:
+        frame[c] = np.stack([hist[n][c] for n in names], axis=1).ravel()
+    return pd.DataFrame(frame)
+
+
 class Run:
     """A run folder (see the module's docstring): ``path``, ``info`` (run.json), ``case`` (the
     resolved case), ``status``, ``warnings``, ``history``, ``bodies``, ``snapshots``,
@@ -166,7 +207,8 @@ class Run:
             raise FileNotFoundError(f"no such run folder: {self.path}")
         run_json = self.path / "run.json"
         csv = self.path / "bodies.csv"
-        if not run_json.exists() and not csv.exists():
+        h5 = self.path / BodiesHDF5.FILENAME
+        if not run_json.exists() and not csv.exists() and not h5.exists():
             raise FileNotFoundError(f"{self.path} is not a run folder (no run.json, no bodies.csv)")
         self.info: dict[str, Any] = read_run_json(run_json) if run_json.exists() else {}
         self._history = None
@@ -205,13 +247,14 @@ class Run:
             except ImportError:
                 self._history = self.arrays()
             else:
-                self._history = _history_frame(self.path / "bodies.csv")
+                self._history = load_body_history(self.path)
         return self._history
 
     def arrays(self) -> dict[str, dict[str, np.ndarray]]:
-        """bodies.csv as ``{body: {column: float array}}`` (with or without pandas)."""
+        """bodies.csv (or bodies.h5) as ``{body: {column: float array}}`` (with or without
+        pandas)."""
         if self._arrays is None:
-            self._arrays = read_bodies_csv(self.path / "bodies.csv")
+            self._arrays = read_body_history(self.path)
         return self._arrays
 
     @property

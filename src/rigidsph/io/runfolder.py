@@ -20,7 +20,7 @@ from typing import Any
 
 CASE_FILE = "case.toml"
 # files and folders that only a rigidsph run writes: a folder holding one is a run folder
-RUN_FILES = ("run.json", CASE_FILE, "bodies.csv", "checkpoint.h5", "snapshots")
+RUN_FILES = ("run.json", CASE_FILE, "bodies.csv", "bodies.h5", "checkpoint.h5", "snapshots")
 
 
 class RunFolderError(Exception):

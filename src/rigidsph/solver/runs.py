@@ -288,10 +288,11 @@ def _plots(out_dir: Path, quiet: bool) -> None:
 
 
 def load_history(out_dir) -> dict:
-    """Body histories of a finished run: {body name: {column: array}}."""
-    from ..io.output import read_bodies_csv
+    """Body histories of a finished run: {body name: {column: array}} (bodies.h5 where the
+    run wrote it, else bodies.csv: io.output.read_body_history)."""
+    from ..io.output import read_body_history
 
-    return read_bodies_csv(Path(out_dir) / "bodies.csv")
+    return read_body_history(out_dir)
 
 
 __all__ = ["run_case", "resume_run", "load_history", "Interrupted"]
