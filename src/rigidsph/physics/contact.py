@@ -58,6 +58,7 @@ class Contact:
         self.dx = float(dx)
         self.surface_on_body = surface_on_body
         self.law = law
+        self.curve_owner = np.zeros(0, np.int64)  # the solid of each curve point, if known
         self.inflate = np.array(
             [sh.radius if sh is not None and sh.kind in ROUND else 0.0 for sh in solids.shapes]
         )
@@ -223,32 +224,131 @@ class Contact:
         return (np.array(s_, np.int64), np.array(q_, np.int64), np.array(g_, np.float64),
                 np.array(n_, np.float64), np.array(p_, np.float64))  # fmt: skip
 
+    # ------------------------------------------------------------------ checks
+    def overlaps(self, system, depth: float, curves: bool = True):
+        """The deepest overlap deeper than ``depth`` (m) of a free body with another body, a
+        box side or (``curves``) a wall curve's or surface's particles: ``(s, q, gap, point,
+        wall)`` with gap < −depth the surface gap of M14 (negative: the surfaces cross), point
+        on s's surface (a wall's particle), q the other body, or −1 for a wall with ``wall``
+        what it is (``"the box side y = 0"``, ``"a particle of wall 'ring'"``; None for a body);
+        None where there is none.
+
+        Candidates come from a cell grid over the bounding circles (spheres) of the bodies
+        (physics.packing.near_pairs: only those whose bounding circles touch), so that a step
+        with many bodies tests only the pairs near each other; two disks or spheres, and a
+        round body against a box side, are measured at once from their centres, the others
+        as the contact force measures them (`gap_to_body`), a wall curve's particle by the
+        body's signed distance at it."""
+        from .packing import near_pairs
+
+        sol = self.sol
+        bodies = sol.body_indices()
+        free = bodies[sol.kind[bodies] == FREE]
+        if len(free) == 0:
+            return None
+        bound = np.zeros(sol.n)
+        for k in bodies:
+            bound[k] = sol.shapes[k].bounding_radius
+        worst = [None]
+
+        def note(s, q, gap, point, wall=None):
+            if gap < -depth and (worst[0] is None or gap < worst[0][2]):
+                worst[0] = (int(s), int(q), float(gap), np.asarray(point, np.float64), wall)
+
+        # body–body: pairs whose bounding circles touch, one of them free
+        pairs = near_pairs(sol.center[bodies], bound[bodies])
+        if len(pairs):
+            a, b = bodies[pairs[:, 0]], bodies[pairs[:, 1]]
+            a_free = sol.kind[a] == FREE
+            keep = a_free | (sol.kind[b] == FREE)
+            a, b, a_free = a[keep], b[keep], a_free[keep]
+            s = np.where(a_free, a, b)  # the free one (the first where both are)
+            q = np.where(a_free, b, a)
+            rs, rq = self.inflate[s], self.inflate[q]
+            round_ = (rs > 0.0) & (rq > 0.0)
+            if round_.any():
+                sr, qr = s[round_], q[round_]
+                dvec = sol.center[sr] - sol.center[qr]
+                dist = np.sqrt((dvec**2).sum(axis=1))
+                gap = dist - rs[round_] - rq[round_]
+                k = int(np.argmin(gap))
+                if gap[k] < -depth:
+                    nrm = dvec[k] / max(dist[k], 1e-300)
+                    note(sr[k], qr[k], gap[k], sol.center[sr[k]] - rs[round_][k] * nrm)
+            for sk, qk in zip(s[~round_], q[~round_], strict=True):
+                grow = float(self.inflate[sk])
+                g, normal, point = self.gap_to_body(int(qk), self.body_points(system, int(sk)))
+                note(sk, qk, g - grow, point - grow * normal)
+        # free bodies against the box sides
+        for ax, val, sgn in self.walls:
+            dist = sgn * (sol.center[free, ax] - val)
+            near = dist - bound[free] < -depth
+            for sk in free[near]:
+                grow = float(self.inflate[sk])
+                pts = self.body_points(system, int(sk))
+                dp = sgn * (pts[:, ax] - val)
+                j = int(np.argmin(dp))
+                nrm = np.zeros(pts.shape[1])
+                nrm[ax] = sgn
+                side = f"the box side {'xyz'[ax]} = {val:.6g}"
+                note(sk, -1, dp[j] - grow, pts[j] - grow * nrm, side)
+        # free bodies against the particles of wall curves (3-D: surfaces)
+        if curves and len(self.curve_points):
+            cp, owner = self.curve_points, self.curve_owner
+            pairs = near_pairs(sol.center[free], bound[free], cp, 0.0)  # sorted by body
+            ids, first = np.unique(pairs[:, 0], return_index=True)
+            for i, lo, hi in zip(ids, first, [*first[1:], len(pairs)], strict=True):
+                sk = int(free[i])
+                pts = cp[pairs[lo:hi, 1]]
+                shp = sol.shapes[sk]
+                sd = shp.signed_distance(to_body(pts, sol.center[sk], sol.orientation[sk]))
+                j = int(np.argmin(sd))
+                wall = owner[pairs[lo + j, 1]] if len(owner) else -1
+                name = sol.names[wall] if wall >= 0 else "?"
+                note(sk, -1, sd[j], pts[j], f"a particle of wall '{name}'")
+        return worst[0]
+
 
 def wall_geometry(system):
     """(box sides that are walls as (axis, position, inward sign), the particles of the
     wall curves and surfaces) of a built system."""
     pr = system.params
-    sol = system.solids
     walls = []
     for a in range(pr.dim):
         if pr.box[a] > 0:
             continue  # periodic
         walls.append((a, pr.lower[a], 1.0))
         walls.append((a, pr.upper[a], -1.0))
+    return walls, system.x[_curve_particles(system)]
+
+
+def _curve_particles(system) -> np.ndarray:
+    """The indices of the particles of the wall curves and surfaces (not the box walls)."""
+    sol = system.solids
     curve_ids = [s for s in range(sol.n) if sol.kind[s] == WALL and sol.names[s] != "walls"]
     sp = system.solid_particles
-    return walls, system.x[sp][np.isin(system.solid[sp], curve_ids)]
+    return sp.start + np.flatnonzero(np.isin(system.solid[sp], curve_ids))
 
 
 def make_contact(system) -> Contact | None:
     """The contact of a built system (solver.system.ParticleSystem), or None where contact
     is off or nothing is free to move."""
+    if not system.params.contact_enabled:
+        return None
+    return contact_geometry(system)
+
+
+def contact_geometry(system) -> Contact | None:
+    """The contact's geometry of a built system whether or not contact acts (the overlap
+    check of `Contact.overlaps` uses it), or None where nothing is free to move."""
     pr = system.params
     sol = system.solids
-    if not pr.contact_enabled or len(sol.free_indices()) == 0:
+    if len(sol.free_indices()) == 0:
         return None
     walls, curve_pts = wall_geometry(system)
-    return Contact(
+    c = Contact(
         sol, walls, curve_pts, pr.contact_eps, system.contact_k, pr.dx,
         system.boundary.surface_on_body,
     )  # fmt: skip
+    c.curve_owner = system.solid[_curve_particles(system)].astype(np.int64)
+    return c

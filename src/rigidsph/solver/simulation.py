@@ -21,20 +21,24 @@ import numpy as np
 from .. import __version__
 from ..io.checkpoint import save_rotating
 from ..io.errors import SimulationError
-from ..io.output import BodiesCSV, bodies_columns, snapshot_writer, write_run_json
+from ..io.output import BodyHistory, bodies_columns, snapshot_writer, write_run_json
 from ..io.schema import stored_value
 from ..physics import bodies as bd
-from ..physics.contact import make_contact
+from ..physics.contact import contact_geometry, make_contact
+from ..physics.packing import near_pairs
 from ..physics.shapes import to_body
 from . import threadpool
 from .integrator import PAIR_VISITS_PER_STEP, Stepper
-from .scans import in_box, max_norms, scan_fluid
+from .scans import max_norms, scan_fluid
 from .system import PARTICLE_ARRAYS, build_system
 from .threadpool import ContentionGuard
 from .timestep import stable_dt
 
 CHECKPOINT = "checkpoint.h5"
 DENSITY_BAND = 0.3  # |ρ/ρ0 − 1| above this is a blow-up, not weak compressibility
+# a surface gap below −OVERLAP·δ between a free body and another solid: the contact law (M14)
+# no longer holds them apart (their single surface layers have passed each other)
+OVERLAP = 0.5
 
 
 class Interrupted(Exception):
@@ -74,6 +78,8 @@ class Simulation:
         self.guard: ContentionGuard | None = None  # set by `run`
         sol = self.system.solids
         self.body_ids = [int(k) for k in sol.body_indices()]
+        # the bodies' and walls' geometry of the overlap check, whether or not contact acts
+        self._overlap_geometry = self.stepper.contact or contact_geometry(self.system)
 
     def _setup(self, resolved: dict) -> tuple:
         """The particle system and its stepper (parallel.distributed: one rank's share)."""
@@ -125,40 +131,85 @@ class Simulation:
         if axis >= 0:
             raise SimulationError(self._where("a fluid particle left the domain", int(out)))
         sol = s.solids
-        for k in sol.body_indices():
-            state = np.concatenate(
-                [
-                    sol.center[k],
-                    sol.velocity[k],
-                    np.ravel(sol.orientation[k]),
-                    np.ravel(sol.omega[k]),
-                ]
+        ids = sol.body_indices()
+        if len(ids) == 0:
+            return
+        n = len(ids)
+        state = np.hstack(
+            [
+                sol.center[ids],
+                sol.velocity[ids],
+                np.reshape(sol.orientation[ids], (n, -1)),
+                np.reshape(sol.omega[ids], (n, -1)),
+            ]
+        )
+        bad = np.flatnonzero(~np.isfinite(state).all(axis=1))
+        if bad.size:
+            k = int(ids[bad[0]])
+            raise SimulationError(
+                f"unstable at t = {self.t:.6g} s (step {self.step_count}): body "
+                f"'{sol.names[k]}' has a non-finite position or velocity "
+                f"(center {sol.center[k]}, velocity {sol.velocity[k]}, ω {sol.omega[k]}). "
+                "The last good state is in the latest checkpoint."
             )
-            if not np.all(np.isfinite(state)):
+        every_tenth = self.step_count % 10 == 0
+        self._check_overlaps(curves=every_tenth)
+        if every_tenth and nf:
+            self._check_fluid_inside(ids)
+
+    def _check_fluid_inside(self, ids: np.ndarray) -> None:
+        """Stop where a fluid particle is more than δ/2 inside a body: the fluid particles
+        within h of each body's bounding circle (one cell-grid search over the bodies,
+        physics.packing.near_pairs), measured by the body's signed distance."""
+        s = self.system
+        pr = s.params
+        sol = s.solids
+        reach = np.array([sol.shapes[k].bounding_radius for k in ids]) + pr.h
+        # pairs (fluid particle, body) with |x − c| <= reach, sorted by particle
+        pairs = near_pairs(s.x[: s.nf], 0.0, sol.center[ids], reach, 0.0)
+        if len(pairs) == 0:
+            return
+        pairs = pairs[np.lexsort((pairs[:, 0], pairs[:, 1]))]  # by body, then particle
+        bodies, first = np.unique(pairs[:, 1], return_index=True)
+        for b, lo, hi in zip(bodies, first, [*first[1:], len(pairs)], strict=True):
+            k = int(ids[b])
+            near = pairs[lo:hi, 0]
+            sd = sol.shapes[k].signed_distance(
+                to_body(s.x[near], sol.center[k], sol.orientation[k])
+            )
+            j = int(np.argmin(sd))
+            if sd[j] < -0.5 * pr.dx:
                 raise SimulationError(
-                    f"unstable at t = {self.t:.6g} s (step {self.step_count}): body "
-                    f"'{sol.names[k]}' has a non-finite position or velocity "
-                    f"(center {sol.center[k]}, velocity {sol.velocity[k]}, ω {sol.omega[k]}). "
-                    "The last good state is in the latest checkpoint."
-                )
-        if self.step_count % 10 == 0:
-            for k in sol.body_indices():
-                shp = sol.shapes[k]
-                reach = shp.bounding_radius + pr.h
-                c = np.ascontiguousarray(sol.center[k], dtype=np.float64)
-                box = in_box(s.x, nf, c, reach)  # a superset, found in parallel
-                near = box[((s.x[box] - c) ** 2).sum(1) < reach**2]
-                if near.size == 0:
-                    continue
-                sd = shp.signed_distance(to_body(s.x[near], sol.center[k], sol.orientation[k]))
-                j = int(np.argmin(sd))
-                if sd[j] < -0.5 * pr.dx:
-                    raise SimulationError(
-                        self._where(
-                            f"a fluid particle is {-sd[j]:.3g} m inside body '{sol.names[k]}'",
-                            int(near[j]),
-                        )
+                    self._where(
+                        f"a fluid particle is {-sd[j]:.3g} m inside body '{sol.names[k]}'",
+                        int(near[j]),
                     )
+                )
+
+    def _check_overlaps(self, curves: bool) -> None:
+        """Stop where a free body overlaps another body or a wall by more than OVERLAP·δ
+        (physics.contact.Contact.overlaps; the wall curves' particles every tenth step)."""
+        geo = self._overlap_geometry
+        if geo is None:
+            return
+        pr = self.system.params
+        found = geo.overlaps(self.system, OVERLAP * pr.dx, curves=curves)
+        if found is None:
+            return
+        sol = self.system.solids
+        k, q, gap, point, wall = found
+
+        def at(v):
+            return "(" + ", ".join(f"{c:.6g}" for c in v) + ") m"
+
+        where = ", ".join(f"{c:.6g}" for c in point)
+        other = wall if q < 0 else f"body '{sol.names[q]}' at {at(sol.center[q])}"
+        raise SimulationError(
+            f"unstable at t = {self.t:.6g} s (step {self.step_count}): body '{sol.names[k]}' "
+            f"at {at(sol.center[k])} overlaps {other} by {-gap:.3g} m at ({where}) m, more "
+            f"than the contact law allows ({OVERLAP:g} δ = {OVERLAP * pr.dx:.3g} m; "
+            "docs/method.md, M14). The last good state is in the latest checkpoint."
+        )
 
     def _where(self, what: str, i: int) -> str:
         s = self.system
@@ -227,7 +278,7 @@ class Simulation:
         arr["f_clearance"] = np.array([st.clearance_corrections], dtype=np.int64)
         return arr
 
-    def meta(self, rows_written: int) -> dict:
+    def meta(self, rows_written: int, times_written: int | None = None) -> dict:
         return {
             "t": self.t,
             "step": self.step_count,
@@ -236,6 +287,7 @@ class Simulation:
             "next_ckpt": self.next_ckpt,
             "snap_index": self.snap_index,
             "bodies_rows": rows_written,
+            "history_times": times_written,
             "wall_time": self.wall_time,
             "particle_steps": self.particle_steps,
             "dt_min": self.dt_min,
@@ -269,10 +321,12 @@ class Simulation:
         self.checkpoint_fallbacks = list(meta.get("checkpoint_fallbacks", []))
         self.warnings = list(meta.get("warnings", []))
 
-    def _save_checkpoint(self, newest: Path, rows_written: int) -> None:
+    def _save_checkpoint(self, newest: Path, history: BodyHistory) -> None:
         """Save the state as ``newest`` (checkpoint.h5), keeping the ``output.checkpoints_kept``
-        latest (io.checkpoint.save_rotating: checkpoint.1.h5 the previous, ...)."""
-        save_rotating(newest, self.state_arrays(), self.meta(rows_written), self.checkpoints_kept)
+        latest (io.checkpoint.save_rotating: checkpoint.1.h5 the previous, ...), with the
+        rows and output times of the body history written so far."""
+        meta = self.meta(history.rows_written, history.times_written)
+        save_rotating(newest, self.state_arrays(), meta, self.checkpoints_kept)
 
     # ------------------------------------------------------------------- loop
     def _resort(self) -> None:
@@ -372,7 +426,7 @@ class Simulation:
                 if self.t >= self.next_ckpt - eps_t:
                     self.next_ckpt += self.ckpt_interval
                     csv.flush()
-                    self._save_checkpoint(ckpt, csv.rows_written)
+                    self._save_checkpoint(ckpt, csv)
                 self.wall_time += timer.add("output", t0) - w0
                 if bar is not None:
                     bar.step(self.t, self.step_count, dt)
@@ -384,11 +438,11 @@ class Simulation:
                     bar.write(msg)
                 if self._stop or (stop_after_steps is not None and steps_here >= stop_after_steps):
                     csv.flush()
-                    self._save_checkpoint(ckpt, csv.rows_written)
+                    self._save_checkpoint(ckpt, csv)
                     self.status = "interrupted"
                     raise Interrupted
             csv.flush()
-            self._save_checkpoint(ckpt, csv.rows_written)
+            self._save_checkpoint(ckpt, csv)
             self.status = "finished"
         except BaseException as exc:
             if self.status == "failed":
@@ -410,11 +464,11 @@ class Simulation:
         both cut back to the checkpoint."""
         dim = self.system.params.dim
         names = [self.system.solids.names[k] for k in self.body_ids]
-        if resume_meta is None:
-            csv = BodiesCSV(out / "bodies.csv", dim, names)
-        else:
-            csv = BodiesCSV(out / "bodies.csv", dim, names, resume=True)
-            csv.truncate(int(resume_meta["bodies_rows"]))
+        mode = stored_value(self.case, "output", "body_history")
+        csv = BodyHistory(out, dim, names, mode, resume=resume_meta is not None)
+        if resume_meta is not None:  # the output times of the checkpoint (older ones: rows)
+            rows = int(resume_meta["bodies_rows"])
+            csv.truncate(int(resume_meta.get("history_times", rows // max(len(names), 1))))
         fmt = stored_value(self.case, "output", "format")
         snaps = snapshot_writer(out, dim, fmt) if self.snap_interval > 0 else None
         if snaps is not None and resume_meta is not None:
@@ -489,4 +543,4 @@ class Simulation:
         write_run_json(self.out_dir / "run.json", info)
 
 
-__all__ = ["Simulation", "Interrupted", "CHECKPOINT", "DENSITY_BAND"]
+__all__ = ["Simulation", "Interrupted", "CHECKPOINT", "DENSITY_BAND", "OVERLAP"]
