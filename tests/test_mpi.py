@@ -275,8 +275,11 @@ def test_ranks_repeat_the_single_process_run(tmp_path, dim):
 @needs_mpi
 def test_resume_on_another_number_of_ranks(tmp_path):
     """A run over 2 ranks to t = 0.00075 s, resumed on 4 ranks to 0.0015 s, against one
-    uninterrupted process: bodies.csv and the fields equal to round-off."""
-    one = _run(tmp_path, CASE_2D.format(end=0.0015), 1, "one")
+    process that stops and resumes at the same time (the step that ends a run is cut to
+    reach its end exactly, so the time steps are those of the stopped run): bodies.csv and
+    the fields equal to round-off."""
+    one = _run(tmp_path, CASE_2D.format(end=0.00075), 1, "one")
+    _rigidsph(1, "resume", str(one), "--set", "time.end=0.0015", "--quiet")
     split = _run(tmp_path, CASE_2D.format(end=0.00075), 2, "split")
     _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
     assert _largest_bodies_difference(one, split) <= TOL
@@ -286,8 +289,8 @@ def test_resume_on_another_number_of_ranks(tmp_path):
 @needs_mpi
 def test_more_ranks_than_slabs_is_refused(tmp_path):
     case = tmp_path / "short.toml"
-    # h = 2.6 dx = 0.65 mm: three slabs fit along 2.4 mm, four do not
-    text = CASE_2D.format(end=0.0005).replace("[0.008, 0.004]", "[0.0024, 0.002]")
+    # h = 2.6 dx = 0.65 mm: three slabs fit along 2.5 mm, four do not
+    text = CASE_2D.format(end=0.0005).replace("[0.008, 0.004]", "[0.0025, 0.002]")
     case.write_text(text.split("[[bodies]]")[0] + "[numerics]" + text.split("[numerics]")[1])
     res = _rigidsph(4, "run", str(case), "--out", str(tmp_path / "short"), check=False)
     assert res.returncode == 2, res.stdout + res.stderr
