@@ -8,10 +8,12 @@ to round-off. The cases set ``numerics.resort_interval`` beyond their step count
 single-process particle order stays the initial one, which is the global order a decomposed
 run gathers its outputs in (a re-sort changes the order, not the values).
 
-Largest differences measured (relative to each quantity's largest magnitude), 1 process vs
-2 and 4 ranks: bodies.csv 1.5e-12 (2-D) and 1.3e-12 (3-D); particle fields 1.4e-12 (2-D,
-pressure) and 1.0e-12 (3-D, pressure); a run over 2 ranks to half time resumed on 4 ranks
-against the uninterrupted single-process run: of the same order. The tolerance is 1e-10.
+Largest differences measured (relative to each quantity's largest magnitude), 1
+process vs 2 and 4 ranks: bodies.csv 1.2e-12 and 1.3e-12 (2-D),
+8.2e-15 and 7.6e-15 (3-D); checkpoint fields and the last snapshot 1.3e-12 and 8.5e-13
+(2-D), 1.5e-12 and 1.4e-12 (3-D); 2 ranks resumed on 4 against one process stopped and
+resumed at the same time: bodies.csv 9.7e-13, fields 1.1e-12 (``python tests/test_mpi.py``
+prints them). The tolerance is 1e-10.
 
 Skipped, with the reason, where mpi4py or mpiexec is missing (``pip install "rigidsph[mpi]"``).
 """
@@ -295,3 +297,28 @@ def test_more_ranks_than_slabs_is_refused(tmp_path):
     res = _rigidsph(4, "run", str(case), "--out", str(tmp_path / "short"), check=False)
     assert res.returncode == 2, res.stdout + res.stderr
     assert "4 MPI ranks need slabs at least" in res.stderr + res.stdout
+
+
+if __name__ == "__main__":  # the largest differences quoted in the module docstring
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for dim in (2, 3):
+            text = CASE_2D.format(end=0.0015) if dim == 2 else CASE_3D
+            one = _run(tmp, text, 1, f"one{dim}")
+            for ranks in (2, 4):
+                many = _run(tmp, text, ranks, f"ranks{ranks}_{dim}")
+                print(
+                    f"{dim}-D, {ranks} ranks: bodies.csv {_largest_bodies_difference(one, many):.2g}"
+                    f", fields {_largest_field_difference(one, many):.2g}"
+                    f", snapshot {_snapshot_difference(one, many):.2g}"
+                )
+        one = _run(tmp, CASE_2D.format(end=0.00075), 1, "stop_one")
+        _rigidsph(1, "resume", str(one), "--set", "time.end=0.0015", "--quiet")
+        split = _run(tmp, CASE_2D.format(end=0.00075), 2, "stop_split")
+        _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
+        print(
+            f"2 ranks resumed on 4: bodies.csv {_largest_bodies_difference(one, split):.2g}, "
+            f"fields {_largest_field_difference(one, split):.2g}"
+        )
