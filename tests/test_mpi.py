@@ -1,8 +1,9 @@
 """Runs over several MPI ranks (rigidsph.parallel) against the single-process run.
 
 The decomposition's pieces are tested on one process; the runs launch ``mpiexec -n K
-rigidsph run`` (K = 2, 4, oversubscribed on a small machine) on a 2-D and a 3-D case with a
-free body, walls and a periodic axis cut by the slabs, and compare bodies.csv, the final
+rigidsph run`` (K = 2, 4, oversubscribed on a small machine) on a 2-D and a 3-D case with free
+bodies, walls and a periodic axis cut by the slabs (in 2-D a free ellipse in contact with the
+bottom wall across a cut, and a prescribed turning disk), and compare bodies.csv, the final
 checkpoint's fields and the last snapshot with a single-process run of the same case: equal
 to round-off. The cases set ``numerics.resort_interval`` beyond their step count, so that the
 single-process particle order stays the initial one, which is the global order a decomposed
@@ -42,7 +43,7 @@ name = "mpi2d"
 
 [domain]
 lower = [0.0, 0.0]
-upper = [0.008, 0.004]
+upper = [0.008, 0.005]
 periodic = [true, false]
 
 [fluid]
@@ -56,12 +57,23 @@ dx = 2.5e-4
 end = {end}
 
 [[bodies]]
-name = "disk"
-shape = "disk"
-radius = 0.001
-center = [0.0039, 0.0021]
+name = "ellipse"
+shape = "ellipse"
+semi_axes = [0.0015, 0.001]
+center = [0.004, 0.0016]
+angle = 0.2
 density = 1250.0
 velocity = [0.002, 0.0]
+
+[[bodies]]
+name = "rotor"
+shape = "disk"
+radius = 0.001
+center = [0.0065, 0.0036]
+motion = "prescribed"
+density = 1000.0
+prescribed_velocity = ["-0.01", "0.0"]
+prescribed_angular_velocity = "20.0"
 
 [numerics]
 resort_interval = 1000000
@@ -168,10 +180,15 @@ def _mpi_missing() -> str | None:
 needs_mpi = pytest.mark.skipif(_mpi_missing() is not None, reason=str(_mpi_missing()))
 
 
-def _rigidsph(ranks: int, *args, check: bool = True) -> subprocess.CompletedProcess:
+def _env() -> dict:
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     for var in ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
         env.pop(var, None)  # a test run under a launcher must not pass it on
+    return env
+
+
+def _rigidsph(ranks: int, *args, check: bool = True) -> subprocess.CompletedProcess:
+    env = _env()
     cmd = [sys.executable, "-m", "rigidsph.cli", *args]
     if ranks > 1:
         cmd = [_mpiexec(), "-n", str(ranks), *cmd]
@@ -258,6 +275,8 @@ def _snapshot_difference(a: Path, b: Path) -> float:
 def test_ranks_repeat_the_single_process_run(tmp_path, dim):
     text = CASE_2D.format(end=0.0015) if dim == 2 else CASE_3D
     one = _run(tmp_path, text, 1, "one")
+    if dim == 2:  # the contact acts (the ellipse on the bottom wall)
+        assert np.abs(_checkpoint(one)["f_fc"]).max() > 0.0
     for ranks in (2, 4):
         many = _run(tmp_path, text, ranks, f"ranks{ranks}")
         assert not list(many.glob("*.rank*")), "outputs are written once, by rank 0"
@@ -286,6 +305,69 @@ def test_resume_on_another_number_of_ranks(tmp_path):
     _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
     assert _largest_bodies_difference(one, split) <= TOL
     assert _largest_field_difference(one, split) <= TOL
+
+
+MIGRATION_SCRIPT = """\
+import sys
+import numpy as np
+from rigidsph.io.case import Case
+from rigidsph.parallel import decomposition as dc
+from rigidsph.parallel.root import simulation_class
+
+sim = simulation_class()(Case.from_toml(sys.argv[1]).resolved, None)
+st, s = sim.stepper, sim.system
+ex, pr, ax = st.ex, s.params, st.axis
+lo, length = pr.lower[ax], pr.upper[ax] - pr.lower[ax]
+placed = st.rebalances
+# crowd every particle towards the lower end of the cut axis (all local rows alike, so that
+# the halo copies stay their owners'), then migrate: the slabs must move
+s.x[:, ax] = lo + (s.x[:, ax] - lo) ** 2 / length
+before = sim.gather_global({"x": s.x, "p": s.p})
+st.distribute(st.owned())
+after = sim.gather_global({"x": s.x, "p": s.p})
+# every owned row's p set from its global id, then one exchange: the halo rows must follow
+s.p[st.owned_rows()] = 1000.0 + st.gid[st.owned_rows()]
+ex.exchange(st.plan, s.p)
+rows = np.arange(s.n)
+owned = np.zeros(s.n, bool)
+owned[st.owned_rows()] = True
+parts = ex.gather((st.gid, s.x.copy(), s.p.copy(), owned))
+if ex.rank == 0:
+    assert st.rebalances == placed + 1, (placed, st.rebalances)
+    assert st.imbalance_max > 1.5 and st.imbalance_last < 1.05, (st.imbalance_max, st.imbalance_last)
+    for k in before:  # migration moves particles between ranks, never changes them
+        assert np.array_equal(before[k], after[k]), k
+    gx = after["x"]
+    seen = np.zeros(gx.shape[0], int)
+    for r, (gid, x, p, own) in enumerate(parts):
+        seen[gid[own]] += 1
+        assert np.array_equal(x, gx[gid]), r  # halo rows hold their owners' positions
+        assert np.array_equal(p, 1000.0 + gid), r  # and, after an exchange, their values
+        inside = dc.owner(gx[:, ax], st.cuts, st.period) == r
+        assert np.array_equal(np.sort(gid[own]), np.flatnonzero(inside)), r
+        near = dc.near_slab(gx[:, ax], st.cuts[r], st.cuts[r + 1], st.reach, st.period,
+                            r == 0, r == ex.size - 1)
+        assert np.array_equal(np.sort(gid), np.flatnonzero(near | inside)), r  # the whole halo
+    assert np.all(seen == 1)  # every particle owned once
+    print("migration ok", st.imbalance_max, st.imbalance_last)
+"""
+
+
+@needs_mpi
+def test_migration_rebalance_and_halos(tmp_path):
+    """After the particles crowd to one end (imbalance > 1.5), one `distribute` over 3 ranks
+    moves the slab cuts (imbalance < 1.05), keeps every particle unchanged and owned once by
+    the rank whose slab holds it, gives each rank exactly the particles within h + skin of
+    its slab as halo, and an exchange refreshes every halo row from its owner."""
+    case = tmp_path / "case.toml"
+    case.write_text(CASE_2D.format(end=0.001))
+    script = tmp_path / "migrate.py"
+    script.write_text(MIGRATION_SCRIPT)
+    res = subprocess.run(
+        [_mpiexec(), "-n", "3", sys.executable, str(script), str(case)],
+        env=_env(), capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert res.returncode == 0 and "migration ok" in res.stdout, res.stdout + res.stderr
 
 
 @needs_mpi

@@ -58,3 +58,20 @@ def rank() -> int:
 
 def is_root() -> bool:
     return rank() == 0
+
+
+def threads_per_rank() -> int | None:
+    """The Numba threads a rank takes where the run does not say (``--threads``,
+    ``NUMBA_NUM_THREADS``): the node's cores shared among the ranks on that node, so that
+    ranks do not oversubscribe it. None for a single process (its default is unchanged)."""
+    comm = world()
+    if comm is None or os.environ.get("NUMBA_NUM_THREADS"):
+        return None
+    from mpi4py import MPI
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    local = node.Get_size()
+    node.Free()
+    import numba
+
+    return max(1, min(int(numba.config.NUMBA_NUM_THREADS), (os.cpu_count() or 1) // local))

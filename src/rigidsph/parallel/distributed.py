@@ -257,12 +257,13 @@ class DistributedStepper(Stepper):
             self.cuts = self._cuts(xa)
         dest = dc.owner(xa, self.cuts, self.period)
         counts = ex.sum_ordered(np.bincount(dest, minlength=R).astype(np.float64))
-        self.imbalance_last = dc.imbalance(counts)
-        if self.imbalance_last > REBALANCE:
+        drift = dc.imbalance(counts)  # of the slabs as they were: what the steps ran with
+        self.imbalance_max = max(self.imbalance_max, drift)
+        if drift > REBALANCE:
             self.cuts = self._cuts(xa)
             dest = dc.owner(xa, self.cuts, self.period)
             counts = ex.sum_ordered(np.bincount(dest, minlength=R).astype(np.float64))
-            self.imbalance_last = dc.imbalance(counts)
+        self.imbalance_last = dc.imbalance(counts)
         self.imbalance_max = max(self.imbalance_max, self.imbalance_last)
         got = ex.alltoall_rows(owned, [np.flatnonzero(dest == r) for r in range(R)])
         mine = {k: np.concatenate([g[k] for g in got]) for k in CARRIED}
