@@ -14,7 +14,7 @@ import numpy as np
 
 from ..io.checkpoint import DAMAGED_SUFFIX, load_latest
 from ..io.errors import SimulationError
-from ..parallel import is_root
+from ..parallel import is_root, threads_per_rank
 from ..parallel.root import on_root, simulation_class
 from . import threadpool
 from .simulation import CHECKPOINT, Interrupted, Simulation
@@ -248,6 +248,8 @@ def emit_case_warnings(case) -> list[str]:
 def _threads(threads):
     """Set up Numba's threads for a run (solver.threadpool.start: the OpenMP layer first,
     the wait policy, the number of threads); a no-op for what is already configured."""
+    if threads is None:  # over several MPI ranks: the node's cores shared among its ranks
+        threads = threads_per_rank()
     threadpool.start(threads=None if threads is None else int(threads))
 
 
