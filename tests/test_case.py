@@ -60,6 +60,7 @@ def test_good_case_resolves_with_defaults():
         "continuity_filter": 1.0,
         "shifting": True,
         "shifting_beta": 0.02,
+        "shifting_walls": "full",
         "jitter": 0.05,
         "seed": 12345,
         "ghost_layers": 3,

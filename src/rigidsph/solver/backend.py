@@ -107,13 +107,14 @@ class NumbaBackend:
             s.x, self.box,
         )  # fmt: skip
 
-    def shift(self, w, coef) -> None:
+    def shift(self, w, nl, coef) -> None:
         """Particle shifting with the Taylor correction of V and ρ, then P and ω (M17, M18)."""
         s = self.sys
         pr = s.params
         U.shift_kernel(
             self.dimt, s.nf, coef, w.shift, w.gradv, w.gradp, pr.c * pr.c, s.x, s.v, s.rho,
-            self.box, self.eos, s.p, s.mass, s.vol,
+            self.box, self.eos, s.p, s.mass, s.vol, pr.shifting_walls == "tangential",
+            nl.start, nl.nbr, s.normal,
         )  # fmt: skip
 
     def conserve_volume(self, target: float) -> float:

@@ -20,7 +20,7 @@ from ..physics import bodies as bd
 from ..physics.lubrication import make_lubrication
 from ..physics.shapes import rotate, to_body
 from .backend import NumbaBackend
-from .scans import count_flagged, in_box
+from .scans import count_flagged, in_boxes
 from .state import StepWork
 from .system import ParticleSystem
 from .update import fluid_volume
@@ -177,11 +177,17 @@ class Stepper:
             return
         dmin = CLEARANCE * pr.dx
         x = s.x[s.fluid]
-        for k in sol.body_indices():
+        bodies = sol.body_indices()
+        reach = np.array([sol.shapes[k].bounding_radius + dmin for k in bodies])
+        found, first = None, 0  # the candidates of bodies[first:], one sweep for all
+        for j, k in enumerate(bodies):
             shp = sol.shapes[k]
             c = sol.center[k]
-            reach = shp.bounding_radius + dmin
-            cand = in_box(x, s.nf, np.ascontiguousarray(c, dtype=np.float64), reach)
+            if found is None:  # first, and again after a correction moved particles
+                first = j
+                found = in_boxes(x, s.nf, sol.center[bodies[j:]], reach[j:])
+            start, cands = found
+            cand = cands[start[j - first] : start[j - first + 1]]  # scans.in_box's
             if cand.size == 0:
                 continue
             loc = to_body(x[cand], c, sol.orientation[k])
@@ -196,6 +202,7 @@ class Stepper:
             vn = ((s.v[idx] - vb) * nw).sum(axis=1)
             s.v[idx] -= np.minimum(vn, 0.0)[:, None] * nw
             self.clearance_corrections += int(idx.size)
+            found = None
 
     # ------------------------------------------------------------------- step
     def step(self, dt: float, t: float) -> None:
@@ -244,7 +251,7 @@ class Stepper:
         if shifting:
             coef = pr.beta * vmax * dt
             if coef > 0.0:
-                be.shift(w, coef)
+                be.shift(w, nl, coef)
                 eos_done = nf
             else:
                 w.shift[:nf] = 0.0

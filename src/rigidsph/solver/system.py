@@ -65,6 +65,7 @@ class Params:
     continuity_filter: float  # factor on Δt in the modified continuity term (M9)
     shifting: bool
     beta: float
+    shifting_walls: str  # "full" (the paper's M17) or "tangential" near solids
     cfl: float
     dt_fixed: float
     resort_interval: int

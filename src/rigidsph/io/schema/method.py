@@ -119,6 +119,19 @@ NUMERICS = Section(
             param="beta",
         ),
         Key(
+            "shifting_walls",
+            "choice",
+            "shifting next to solids: `full` is the paper's displacement (M17); `tangential` "
+            "drops, for a fluid particle with solid neighbours, the part of the displacement "
+            "towards the solids. One layer of surface particles stands for the half-space "
+            "behind it, so the full displacement pushes the fluid towards single-layer walls "
+            "wherever the flow is slow (docs/method.md, M17)",
+            default="full",
+            choices=("full", "tangential"),
+            param="shifting_walls",
+            legacy="full",
+        ),
+        Key(
             "jitter",
             "number",
             "random displacement of the initial lattice",
