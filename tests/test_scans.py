@@ -10,6 +10,7 @@ from rigidsph.solver.scans import (
     SCAN_BLOCK,
     count_flagged,
     in_box,
+    in_boxes,
     max_norms,
     scan_fluid,
 )
@@ -130,6 +131,31 @@ def test_in_box_is_numpys_nonzero(dim):
         want = np.nonzero(np.all(np.abs(x[:n] - c) < reach, axis=1))[0]
         got = in_box(x, n, c, reach)
         assert got.dtype == np.int64 and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_in_boxes_are_in_box_for_each_box(dim):
+    """Many boxes at once (the clearance safeguard of many bodies): box k's indices are
+    `in_box`'s for that box, in order — boxes of different sizes, some outside the points,
+    a point on a box's edge, one box much larger than the others, none."""
+    rng = np.random.default_rng(10 + dim)
+    n = 2 * SCAN_BLOCK + 5
+    x = rng.uniform(0.0, 1.0, (n + 50, dim))
+    c = rng.uniform(-0.2, 1.2, (120, dim))
+    r = rng.uniform(0.0, 0.06, 120)
+    r[7] = 0.4
+    c[3] = x[11] + np.r_[0.02, np.zeros(dim - 1)]
+    r[3] = 0.02  # x[11] on its edge: not inside (strict, as in_box)
+    start, idx = in_boxes(x, n, c, r)
+    assert start.shape == (121,) and idx.dtype == np.int64
+    found = 0
+    for k in range(len(c)):
+        want = in_box(x, n, np.ascontiguousarray(c[k]), r[k])
+        assert np.array_equal(idx[start[k] : start[k + 1]], want), k
+        found += len(want)
+    assert found > 500
+    start, idx = in_boxes(x, n, np.zeros((0, dim)), np.zeros(0))
+    assert start.tolist() == [0] and len(idx) == 0
 
 
 def test_count_flagged_is_numpys():

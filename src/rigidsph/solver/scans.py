@@ -10,6 +10,8 @@ of the corrector pass, with `norm2`.)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -191,3 +193,121 @@ def count_flagged(flag, mask):
                 k += 1
         part[b] = k
     return part.sum()
+
+
+@njit(cache=True)
+def _bin_points(x, n, lo, cell, gdims):
+    """The points i < n by cell of the grid (lo, cell, gdims), increasing i within a cell
+    (a counting sort; points outside the grid left out): (cell start, point order)."""
+    d = x.shape[1]
+    total = 1
+    for a in range(d):
+        total *= gdims[a]
+    key = np.full(n, -1, np.int64)
+    cstart = np.zeros(total + 1, np.int64)
+    for i in range(n):
+        lin = 0
+        for a in range(d):
+            c = math.floor((x[i, a] - lo[a]) / cell)
+            if c < 0 or c >= gdims[a]:
+                lin = -1
+                break
+            lin = lin * gdims[a] + int(c)
+        key[i] = lin
+        if lin >= 0:
+            cstart[lin + 1] += 1
+    for c in range(total):
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:-1].copy()
+    order = np.empty(cstart[total], np.int64)
+    for i in range(n):
+        if key[i] >= 0:
+            order[fill[key[i]]] = i
+            fill[key[i]] += 1
+    return cstart, order
+
+
+@njit(cache=True, parallel=True)
+def in_boxes(x, n, centers, reaches):
+    """`in_box` for many boxes at once: for box k (centre ``centers[k]``, half-width
+    ``reaches[k]``) the indices i < n, in increasing order, with |x_ia − centers_ka| <
+    reaches_k on every axis, as ``idx[start[k]:start[k + 1]]`` (what ``in_box(x, n,
+    centers[k], reaches[k])`` returns). The points are binned once in a grid over the boxes
+    (cells of the largest half-width), and each box tests only the points of the cells it
+    covers: one light sweep over the points for all boxes instead of one test per point
+    and box."""
+    nb, d = centers.shape
+    start = np.zeros(nb + 1, np.int64)
+    if nb == 0 or n == 0:
+        return start, np.empty(0, np.int64)
+    cell = 1e-300
+    for k in range(nb):
+        cell = max(cell, reaches[k])
+    lo = np.empty(d)
+    hi = np.empty(d)
+    for a in range(d):
+        lo[a] = centers[0, a] - reaches[0]
+        hi[a] = centers[0, a] + reaches[0]
+        for k in range(1, nb):
+            lo[a] = min(lo[a], centers[k, a] - reaches[k])
+            hi[a] = max(hi[a], centers[k, a] + reaches[k])
+    gdims = np.empty(d, np.int64)
+    while True:  # boxes sparse in a large region: fewer, larger cells
+        total = 1
+        for a in range(d):
+            gdims[a] = min(int((hi[a] - lo[a]) / cell) + 1, 1 << 20)
+            total *= gdims[a]
+        if total <= 4 * n + 64:
+            break
+        cell *= 2.0
+    cstart, order = _bin_points(x, n, lo, cell, gdims)
+    # each box: the cells it covers (one more on each side for round-off), then the exact test
+    span = np.empty((nb, d, 2), np.int64)
+    for k in range(nb):
+        for a in range(d):
+            span[k, a, 0] = max(int(math.floor((centers[k, a] - reaches[k] - lo[a]) / cell)) - 1, 0)
+            span[k, a, 1] = min(int(math.floor((centers[k, a] + reaches[k] - lo[a]) / cell)) + 1,
+                                gdims[a] - 1)  # fmt: skip
+    cnt = np.zeros(nb, np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            for k in range(nb):
+                start[k + 1] = start[k] + cnt[k]
+        idx = np.empty(start[nb] if sweep == 1 else 0, np.int64)
+        for k in prange(nb):
+            m = 0
+            pos = start[k]
+            ncell = 1
+            for a in range(d):
+                ncell *= span[k, a, 1] - span[k, a, 0] + 1
+            for o in range(ncell):
+                lin = 0
+                rem = o
+                for a in range(d - 1, -1, -1):  # the cell's index, last axis fastest
+                    w = span[k, a, 1] - span[k, a, 0] + 1
+                    rem_a = rem % w
+                    rem //= w
+                    lin += (span[k, a, 0] + rem_a) * _stride(gdims, a)
+                for s in range(cstart[lin], cstart[lin + 1]):
+                    i = order[s]
+                    inside = True
+                    for a in range(d):
+                        inside = inside and abs(x[i, a] - centers[k, a]) < reaches[k]
+                    if inside:
+                        if sweep == 1:
+                            idx[pos + m] = i
+                        m += 1
+            if sweep == 0:
+                cnt[k] = m
+            else:
+                idx[pos : pos + m] = np.sort(idx[pos : pos + m])
+    return start, idx
+
+
+@njit(cache=True)
+def _stride(gdims, a):
+    """The step of the linear cell index along axis ``a`` (row-major, last axis fastest)."""
+    st = 1
+    for b in range(a + 1, gdims.shape[0]):
+        st *= gdims[b]
+    return st
