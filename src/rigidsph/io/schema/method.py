@@ -342,8 +342,8 @@ OUTPUT = Section(
             'file of the body history (a row per body per `interval`): `"csv"` writes '
             '`bodies.csv` (text, 17 significant digits); `"hdf5"` writes `bodies.h5` (HDF5: '
             "a `time` dataset, the `body` names and a (times, bodies) dataset per column "
-            "of `bodies.csv`, chunked and gzip-compressed; 3.6 times smaller than `bodies.csv` "
-            "for 100 disks), "
+            "of `bodies.csv`, chunked and gzip-compressed: 110 against 368 bytes per body row "
+            "in a run of 100 disks), "
             'for runs of many bodies; `"both"` writes both, with the same values. '
             "`rigidsph.io.results.load_body_history` reads either as a pandas DataFrame",
             default="csv",
