@@ -30,9 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rigidsph.io.errors import CaseError
 from rigidsph.parallel import decomposition as dc
-from rigidsph.parallel.distributed import refuse_unsupported
 
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-10  # relative to each quantity's largest magnitude
@@ -156,11 +154,6 @@ def test_periodic_owner_and_halo():
     ]
 
 
-def test_static_ghost_is_refused_over_several_ranks():
-    with pytest.raises(CaseError, match=r"numerics.boundary = 'static_ghost'.*'single_layer'"):
-        refuse_unsupported({"numerics": {"boundary": "static_ghost"}}, 2)
-
-
 # ---------------------------------------------------------------- MPI runs
 def _mpiexec() -> str | None:
     exe = Path(sys.executable).with_name("mpiexec")
@@ -270,41 +263,58 @@ def _snapshot_difference(a: Path, b: Path) -> float:
     return worst
 
 
+def _check_run_json(one: Path, many: Path, ranks: int) -> None:
+    import json
+
+    mpi = json.loads((many / "run.json").read_text())["mpi"]
+    assert mpi["ranks"] == ranks and len(mpi["owned_particles"]) == ranks
+    total = json.loads((one / "run.json").read_text())["particles"]
+    assert sum(mpi["owned_particles"]) == total
+    assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["halo_bytes_per_step"] > 0
+
+
 @needs_mpi
-@pytest.mark.parametrize("dim", [2, 3])
-def test_ranks_repeat_the_single_process_run(tmp_path, dim):
-    text = CASE_2D.format(end=0.0015) if dim == 2 else CASE_3D
-    one = _run(tmp_path, text, 1, "one")
-    if dim == 2:  # the contact acts (the ellipse on the bottom wall)
-        assert np.abs(_checkpoint(one)["f_fc"]).max() > 0.0
+def test_3d_over_2_and_4_ranks(tmp_path):
+    """The 3-D case (a free sphere, box walls, a periodic axis cut by the slabs) over 2 and 4
+    ranks against one process: bodies.csv, the final fields and the last snapshot."""
+    one = _run(tmp_path, CASE_3D, 1, "one")
     for ranks in (2, 4):
-        many = _run(tmp_path, text, ranks, f"ranks{ranks}")
-        assert not list(many.glob("*.rank*")), "outputs are written once, by rank 0"
+        many = _run(tmp_path, CASE_3D, ranks, f"ranks{ranks}")
         assert _largest_bodies_difference(one, many) <= TOL
         assert _largest_field_difference(one, many) <= TOL
         assert _snapshot_difference(one, many) <= TOL
-        import json
-
-        mpi = json.loads((many / "run.json").read_text())["mpi"]
-        assert mpi["ranks"] == ranks and len(mpi["owned_particles"]) == ranks
-        assert (
-            sum(mpi["owned_particles"]) == json.loads((one / "run.json").read_text())["particles"]
-        )
-        assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["halo_bytes_per_step"] > 0
+        _check_run_json(one, many, ranks)
 
 
 @needs_mpi
-def test_resume_on_another_number_of_ranks(tmp_path):
-    """A run over 2 ranks to t = 0.00075 s, resumed on 4 ranks to 0.0015 s, against one
-    process that stops and resumes at the same time (the step that ends a run is cut to
-    reach its end exactly, so the time steps are those of the stopped run): bodies.csv and
-    the fields equal to round-off."""
+def test_2d_over_2_ranks_resumed_on_4(tmp_path):
+    """The 2-D case (contact across a cut, a prescribed body) run over 2 ranks to
+    t = 0.00075 s, resumed on 4 ranks to 0.0015 s, against one process that stops and
+    resumes at the same time (the step that ends a run is cut to reach its end exactly, so
+    the time steps are those of a stopped run): bodies.csv, the final fields and the last
+    snapshot equal to round-off; the outputs written once, by rank 0."""
     one = _run(tmp_path, CASE_2D.format(end=0.00075), 1, "one")
     _rigidsph(1, "resume", str(one), "--set", "time.end=0.0015", "--quiet")
+    assert np.abs(_checkpoint(one)["f_fc"]).max() > 0.0  # the ellipse's contact acts
     split = _run(tmp_path, CASE_2D.format(end=0.00075), 2, "split")
     _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
     assert _largest_bodies_difference(one, split) <= TOL
     assert _largest_field_difference(one, split) <= TOL
+    assert _snapshot_difference(one, split) <= TOL
+    _check_run_json(one, split, 4)
+    names = sorted(p.name for p in split.iterdir())
+    assert "bodies.csv" in names and names == sorted(p.name for p in one.iterdir())
+
+
+@needs_mpi
+def test_static_ghosts_over_two_ranks(tmp_path):
+    """The static-ghost boundary (ghost densities by the continuity equation, the force on a
+    body from its ghosts' pair forces, M24) over 2 ranks against one process."""
+    text = CASE_2D.format(end=0.0005).replace("[numerics]", '[numerics]\nboundary = "static_ghost"')
+    one = _run(tmp_path, text, 1, "one")
+    two = _run(tmp_path, text, 2, "two")
+    assert _largest_bodies_difference(one, two) <= TOL
+    assert _largest_field_difference(one, two) <= TOL
 
 
 MIGRATION_SCRIPT = """\
@@ -374,7 +384,7 @@ def test_migration_rebalance_and_halos(tmp_path):
 def test_more_ranks_than_slabs_is_refused(tmp_path):
     case = tmp_path / "short.toml"
     # h = 2.6 dx = 0.65 mm: three slabs fit along 2.5 mm, four do not
-    text = CASE_2D.format(end=0.0005).replace("[0.008, 0.004]", "[0.0025, 0.002]")
+    text = CASE_2D.format(end=0.0005).replace("[0.008, 0.005]", "[0.0025, 0.002]")
     case.write_text(text.split("[[bodies]]")[0] + "[numerics]" + text.split("[numerics]")[1])
     res = _rigidsph(4, "run", str(case), "--out", str(tmp_path / "short"), check=False)
     assert res.returncode == 2, res.stdout + res.stderr
@@ -401,6 +411,15 @@ if __name__ == "__main__":  # the largest differences quoted in the module docst
         split = _run(tmp, CASE_2D.format(end=0.00075), 2, "stop_split")
         _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
         print(
-            f"2 ranks resumed on 4: bodies.csv {_largest_bodies_difference(one, split):.2g}, "
-            f"fields {_largest_field_difference(one, split):.2g}"
+            f"2-D, 2 ranks resumed on 4: bodies.csv {_largest_bodies_difference(one, split):.2g}"
+            f", fields {_largest_field_difference(one, split):.2g}"
+            f", snapshot {_snapshot_difference(one, split):.2g}"
+        )
+        text = CASE_2D.format(end=0.0005).replace(
+            "[numerics]", '[numerics]\nboundary = "static_ghost"'
+        )
+        one, two = _run(tmp, text, 1, "ghost_one"), _run(tmp, text, 2, "ghost_two")
+        print(
+            f"2-D static ghosts, 2 ranks: bodies.csv {_largest_bodies_difference(one, two):.2g}"
+            f", fields {_largest_field_difference(one, two):.2g}"
         )

@@ -42,6 +42,7 @@ from rigidsph.estimates import (  # noqa: F401  (also the names tests read as cl
 )
 from rigidsph.io.errors import CaseError, CaseWarning, SimulationError
 from rigidsph.io.runfolder import RunFolderError
+from rigidsph.parallel import is_root
 from rigidsph.solver.threadpool import POLICIES as WAIT_POLICIES
 
 EXIT_OK = 0
@@ -198,7 +199,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else Path("runs") / case.name
     runs = importlib.import_module("rigidsph.solver.runs")  # via sys.modules
 
-    if not args.quiet:
+    if not args.quiet and is_root():  # over several MPI ranks: rank 0 says it
         print(f"running case {case.name!r} -> {out_dir}")
     try:
         runs.run_case(

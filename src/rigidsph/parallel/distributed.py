@@ -55,16 +55,6 @@ REBALANCE = 1.05  # largest/mean particles per rank above which the slab cuts mo
 CARRIED = (*PARTICLE_ARRAYS, "gid", "dv1")  # what a particle takes along when it migrates
 
 
-def refuse_unsupported(resolved: dict, ranks: int) -> None:
-    """A CaseError for what a run over several ranks does not do yet, naming the key."""
-    num = resolved["numerics"]
-    if num.get("boundary", "single_layer") != "single_layer":
-        raise CaseError(
-            f"numerics.boundary = {num['boundary']!r} runs on one process only; over "
-            f"{ranks} MPI ranks valid: 'single_layer' (or run without mpiexec)"
-        )
-
-
 class BodySurfaces:
     """The surface particles of every body, whole, on every rank: what contact and
     lubrication read of a system (``x``, ``particles_of``), placed by the bodies' pose (which
@@ -194,6 +184,24 @@ class DistributedBackend(NumbaBackend):
             loads.force_pressure, loads.force_viscous, loads.torque_pressure,
             loads.torque_viscous,
         )  # fmt: skip
+        self._sum_loads(loads)
+
+    def ghost_forces(self, nl, loads) -> None:
+        """The ghosts' reaction (M24) summed over the owned ghosts, then over ranks."""
+        s = self.sys
+        pr = s.params
+        sol = s.solids
+        kernel = bd.ghost_pair_forces if pr.dim == 2 else bd.ghost_pair_forces_3d
+        kernel(
+            s.nf, s.nf + self.st.nso, s.nf, s.solid, nl.start, nl.nbr, nl.dx, s.vol, s.rho, s.p,
+            s.v, pr.mu, pr.h, s.x, sol.center, sol.n, loads.force_pressure, loads.force_viscous,
+            loads.torque_pressure, loads.torque_viscous,
+        )  # fmt: skip
+        self._sum_loads(loads)
+
+    def _sum_loads(self, loads) -> None:
+        """The fluid's force and torque on every solid: this rank's owned particles' sums,
+        added over ranks in rank order (the same bits on every rank)."""
         parts = (loads.force_pressure, loads.force_viscous, loads.torque_pressure,
                  loads.torque_viscous)  # fmt: skip
         total = self.st.ex.sum_ordered(np.concatenate([a.ravel() for a in parts]))
@@ -201,9 +209,6 @@ class DistributedBackend(NumbaBackend):
         for a in parts:
             a.reshape(-1)[...] = total[c : c + a.size]
             c += a.size
-
-    def ghost_forces(self, nl, loads) -> None:
-        raise NotImplementedError("the static-ghost boundary runs on one process only")
 
 
 class DistributedStepper(Stepper):
@@ -398,7 +403,6 @@ class DistributedSimulation(Simulation):
 
     def _setup(self, resolved: dict):
         ex = Exchanger(self.comm)
-        refuse_unsupported(resolved, ex.size)
         g = build_system(resolved)
         self.n_global, self.nf_global = g.n, g.nf
         pr = g.params
