@@ -9,12 +9,12 @@ to round-off. The cases set ``numerics.resort_interval`` beyond their step count
 single-process particle order stays the initial one, which is the global order a decomposed
 run gathers its outputs in (a re-sort changes the order, not the values).
 
-Largest differences measured (relative to each quantity's largest magnitude), 1
-process vs 2 and 4 ranks: bodies.csv 1.2e-12 and 1.3e-12 (2-D),
-8.2e-15 and 7.6e-15 (3-D); checkpoint fields and the last snapshot 1.3e-12 and 8.5e-13
-(2-D), 1.5e-12 and 1.4e-12 (3-D); 2 ranks resumed on 4 against one process stopped and
-resumed at the same time: bodies.csv 9.7e-13, fields 1.1e-12 (``python tests/test_mpi.py``
-prints them). The tolerance is 1e-10.
+Largest differences measured (relative to each quantity's largest magnitude; ``python
+tests/test_mpi.py`` prints them): 3-D, 1 process vs 2 and 4 ranks: bodies.csv 8.2e-15 and
+7.6e-15, final fields and last snapshot 1.5e-12 and 1.4e-12; 2-D vs 2 and 4 ranks:
+bodies.csv 1.2e-13 and 8.4e-14, fields 1.6e-13 and 1.4e-13; 2-D over 2 ranks resumed on 4:
+bodies.csv 1.4e-13, fields 1.1e-13; static ghosts over 2 ranks: bodies.csv 1.2e-13, fields
+3.1e-13. The tolerance is 1e-10.
 
 Skipped, with the reason, where mpi4py or mpiexec is missing (``pip install "rigidsph[mpi]"``).
 """
