@@ -35,7 +35,6 @@ from numba import njit, prange
 from ..io.errors import CaseError, SimulationError
 from ..numerics.consistent import FLAG_B, FLAG_BHAT
 from ..numerics.neighbours import cell_sort_order
-from ..numerics.surface_fit import fitted_gradient_kernel
 from ..physics import bodies as bd
 from ..physics.contact import make_contact
 from ..physics.fluid import eos_pressure
@@ -167,36 +166,16 @@ class DistributedBackend(NumbaBackend):
         _scale_density(s.nf, k, s.mass, s.rho, self.eos, s.p, s.vol)
         return k - 1.0
 
-    def fitted_surface_gradient(self, w, nl) -> None:
-        s = self.sys
-        fitted_gradient_kernel(
-            self.dimt, s.nf, s.nf + self.st.nso, s.nf, nl.start, nl.nbr, nl.dx, s.params.h, s.v,
-            self.fit_expo, True, s.solid, self.fit_solid, w.gradv, w.grad_wall, w.fit_flag,
-        )  # fmt: skip
+    def solid_end(self) -> int:
+        return self.sys.nf + self.st.nso  # the owned solid particles: each load summed once
 
     def surface_traction(self, w, loads, rigid_form: bool) -> None:
-        s = self.sys
-        sol = s.solids
-        kernel = bd.surface_traction_sums if s.params.dim == 2 else bd.surface_traction_sums_3d
-        kernel(
-            s.nf, s.nf + self.st.nso, s.solid, s.x, sol.center, s.normal, s.ds, s.p,
-            s.params.p0, w.grad_wall, sol.kind, sol.omega, s.params.mu, rigid_form,
-            loads.force_pressure, loads.force_viscous, loads.torque_pressure,
-            loads.torque_viscous,
-        )  # fmt: skip
+        super().surface_traction(w, loads, rigid_form)
         self._sum_loads(loads)
 
     def ghost_forces(self, nl, loads) -> None:
         """The ghosts' reaction (M24) summed over the owned ghosts, then over ranks."""
-        s = self.sys
-        pr = s.params
-        sol = s.solids
-        kernel = bd.ghost_pair_forces if pr.dim == 2 else bd.ghost_pair_forces_3d
-        kernel(
-            s.nf, s.nf + self.st.nso, s.nf, s.solid, nl.start, nl.nbr, nl.dx, s.vol, s.rho, s.p,
-            s.v, pr.mu, pr.h, s.x, sol.center, sol.n, loads.force_pressure, loads.force_viscous,
-            loads.torque_pressure, loads.torque_viscous,
-        )  # fmt: skip
+        super().ghost_forces(nl, loads)
         self._sum_loads(loads)
 
     def _sum_loads(self, loads) -> None:

@@ -127,6 +127,11 @@ class NumbaBackend:
         self.sys.eos(lo, hi, volume=True)
 
     # ------------------------------------------------------------------ solids
+    def solid_end(self) -> int:
+        """The end of the solid particles whose loads and surface gradients this backend
+        computes (all of them; a decomposed run: its own, parallel.distributed)."""
+        return self.sys.n
+
     def surface_kinematics(self, move: bool) -> None:
         """Velocity and acceleration of every solid particle from its solid's motion (and,
         with ``move``, its position and normal from the pose)."""
@@ -145,8 +150,8 @@ class NumbaBackend:
         """∇V at body surface particles by the cubic least-squares fit (M20)."""
         s = self.sys
         fitted_gradient_kernel(
-            self.dimt, s.nf, s.n, s.nf, nl.start, nl.nbr, nl.dx, s.params.h, s.v, self.fit_expo,
-            True, s.solid, self.fit_solid, w.gradv, w.grad_wall, w.fit_flag,
+            self.dimt, s.nf, self.solid_end(), s.nf, nl.start, nl.nbr, nl.dx, s.params.h, s.v,
+            self.fit_expo, True, s.solid, self.fit_solid, w.gradv, w.grad_wall, w.fit_flag,
         )  # fmt: skip
 
     def surface_traction(self, w, loads, rigid_form: bool) -> None:
@@ -155,8 +160,8 @@ class NumbaBackend:
         sol = s.solids
         kernel = bd.surface_traction_sums if s.params.dim == 2 else bd.surface_traction_sums_3d
         kernel(
-            s.nf, s.n, s.solid, s.x, sol.center, s.normal, s.ds, s.p, s.params.p0, w.grad_wall,
-            sol.kind, sol.omega, s.params.mu, rigid_form, loads.force_pressure,
+            s.nf, self.solid_end(), s.solid, s.x, sol.center, s.normal, s.ds, s.p, s.params.p0,
+            w.grad_wall, sol.kind, sol.omega, s.params.mu, rigid_form, loads.force_pressure,
             loads.force_viscous, loads.torque_pressure, loads.torque_viscous,
         )  # fmt: skip
 
@@ -167,8 +172,8 @@ class NumbaBackend:
         sol = s.solids
         kernel = bd.ghost_pair_forces if pr.dim == 2 else bd.ghost_pair_forces_3d
         kernel(
-            s.nf, s.n, s.nf, s.solid, nl.start, nl.nbr, nl.dx, s.vol, s.rho, s.p, s.v, pr.mu,
-            pr.h, s.x, sol.center, sol.n, loads.force_pressure, loads.force_viscous,
+            s.nf, self.solid_end(), s.nf, s.solid, nl.start, nl.nbr, nl.dx, s.vol, s.rho, s.p,
+            s.v, pr.mu, pr.h, s.x, sol.center, sol.n, loads.force_pressure, loads.force_viscous,
             loads.torque_pressure, loads.torque_viscous,
         )  # fmt: skip
 
