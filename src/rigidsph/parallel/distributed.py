@@ -556,28 +556,23 @@ def _contact_geometry(system):
 
 
 class RootCSV:
-    """The body history on rank 0 (every rank holds the same rows); nothing elsewhere."""
+    """The body history on rank 0 (every rank holds the same rows); on the other ranks a
+    stand-in whose methods do nothing and whose counts (``*_written``) are 0."""
 
     def __init__(self, csv):
         self.csv = csv
 
     def __getattr__(self, name):
         csv = self.__dict__.get("csv")
-        if csv is None:
-            return 0 if name.endswith("_written") else None
-        return getattr(csv, name)
+        if csv is not None:
+            return getattr(csv, name)
+        if name.endswith("_written"):
+            return 0
+        return _nothing
 
-    def append(self, t, rows):
-        if self.csv is not None:
-            self.csv.append(t, rows)
 
-    def flush(self):
-        if self.csv is not None:
-            self.csv.flush()
-
-    def truncate(self, rows):
-        if self.csv is not None:
-            self.csv.truncate(rows)
+def _nothing(*args, **kwargs) -> None:
+    return None
 
 
 class GatheredSnapshots:
