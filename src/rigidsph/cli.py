@@ -187,7 +187,8 @@ def _interrupted(out_dir: Path) -> int:
     msg = "interrupted"
     if (out_dir / "checkpoint.h5").exists():
         msg += f"; continue with: rigidsph resume {out_dir}"
-    print(msg, file=sys.stderr)
+    if is_root():  # over several MPI ranks, once
+        print(msg, file=sys.stderr)
     return EXIT_INTERRUPTED
 
 
