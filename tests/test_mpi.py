@@ -380,6 +380,43 @@ def test_migration_rebalance_and_halos(tmp_path):
     assert res.returncode == 0 and "migration ok" in res.stdout, res.stdout + res.stderr
 
 
+ONE_RANK_FAILS = """\
+import sys
+from pathlib import Path
+from rigidsph.io.case import Case
+from rigidsph.parallel.root import simulation_class
+
+sim = simulation_class()(Case.from_toml(sys.argv[1]).resolved, Path(sys.argv[2]))
+check = sim.check
+
+
+def failing_check():
+    check()
+    if sim.ex.rank == 1 and sim.step_count == 3:
+        raise RuntimeError("a failure on rank 1 alone")
+
+
+sim.check = failing_check
+sim.run(quiet=True)
+"""
+
+
+@needs_mpi
+def test_a_failure_on_one_rank_ends_all(tmp_path):
+    """An exception on one rank alone (not a diagnosis every rank makes) aborts every rank
+    instead of leaving the others waiting at their next exchange."""
+    case = tmp_path / "case.toml"
+    case.write_text(CASE_2D.format(end=0.001))
+    script = tmp_path / "fail.py"
+    script.write_text(ONE_RANK_FAILS)
+    res = subprocess.run(
+        [_mpiexec(), "-n", "2", sys.executable, str(script), str(case), str(tmp_path / "out")],
+        env=_env(), capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
+    assert res.returncode != 0
+    assert "a failure on rank 1 alone" in res.stderr and "aborting all 2 ranks" in res.stderr
+
+
 @needs_mpi
 def test_more_ranks_than_slabs_is_refused(tmp_path):
     case = tmp_path / "short.toml"

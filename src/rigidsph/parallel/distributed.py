@@ -43,7 +43,7 @@ from ..physics.shapes import to_world
 from ..solver.backend import NumbaBackend
 from ..solver.integrator import Stepper, search_skin
 from ..solver.scans import max_norms
-from ..solver.simulation import Simulation
+from ..solver.simulation import Interrupted, Simulation
 from ..solver.state import StepWork
 from ..solver.system import PARTICLE_ARRAYS, ParticleSystem, build_system
 from ..solver.update import VOLUME_TOL, fluid_volume
@@ -541,7 +541,24 @@ class DistributedSimulation(Simulation):
         }
         return info
 
+    def _abort_unless_collective(self) -> None:
+        """What stops a run on every rank at once (a diagnosis, an interruption) ends it
+        normally; anything else raised on one rank alone (an output that cannot be written,
+        a bug) would leave the others waiting at their next exchange, so it aborts every
+        rank (``MPI_Abort``) after its traceback."""
+        import sys
+        import traceback
+
+        exc = sys.exc_info()[1]
+        if exc is None or isinstance(exc, (SimulationError, Interrupted)):
+            return
+        traceback.print_exc()
+        print(f"rank {self.ex.rank}: aborting all {self.ex.size} ranks", file=sys.stderr)
+        sys.stderr.flush()
+        self.ex.comm.Abort(1)
+
     def _write_run_json(self, session_wall: float) -> None:
+        self._abort_unless_collective()  # (it runs as the run ends, an exception or not)
         if self.ex.rank == 0:
             super()._write_run_json(session_wall)
         else:
