@@ -7,8 +7,8 @@ Runs ``rigidsph run CASE`` (``mpiexec -n K`` for K > 1, the mpiexec beside the P
 executable or on PATH) for about ``--steps`` steps with ``--threads`` Numba threads per rank,
 each into a fresh folder, and prints from its run.json: particles, particle-steps per second
 (the whole loop: time step, steps, checks, outputs), the speed-up over the first entry of
-``--ranks``, the halo particles per rank as a fraction of the owned ones, the halo bytes a
-step sends (all ranks), and the share of the step spent in halo exchanges and migration
+``--ranks``, the halo particles per rank as a fraction of the owned ones, the bytes a step
+sends (all ranks: the halo exchanges of the passes; migrations and halo rebuilds), and the share of the step spent in halo exchanges and migration
 (rank 0's). Needs ``pip install "rigidsph[mpi]"`` for K > 1. The time step of the case at
 rest sets ``time.end`` (Δt = CFL δ / c), so every K runs the same steps.
 """
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     ]
     print(f"{a.case}, dx = {a.dx:g} m, about {a.steps} steps, {a.threads} thread(s) per rank")
     print(
-        "ranks  particles  particle-steps/s  speed-up  halo/owned  halo MB/step  exchange+migration"
+        "ranks  particles  particle-steps/s  speed-up  halo/owned  MB/step exchanged, migrated  exchange+migration"
     )
     base = None
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,10 +88,11 @@ def main(argv=None) -> int:
             )
             if mpi:
                 halo = sum(mpi["halo_particles"]) / max(sum(mpi["owned_particles"]), 1)
-                mb = mpi["halo_bytes_per_step"] / 1e6
-                extra = f"{halo:10.3f}  {mb:12.3f}  {100 * share:17.1f} %"
+                mb = mpi["exchange_bytes_per_step"] / 1e6
+                mm = mpi["migration_bytes_per_step"] / 1e6
+                extra = f"{halo:10.3f}  {mb:17.3f}, {mm:8.3f}  {100 * share:17.1f} %"
             else:
-                extra = f"{'-':>10}  {'-':>12}  {'-':>19}"
+                extra = f"{'-':>10}  {'-':>27}  {'-':>19}"
             print(f"{k:5d}  {info['particles']:9d}  {rate:16.3g}  {rate / base:8.2f}  {extra}")
     return 0
 

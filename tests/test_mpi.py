@@ -270,7 +270,7 @@ def _check_run_json(one: Path, many: Path, ranks: int) -> None:
     assert mpi["ranks"] == ranks and len(mpi["owned_particles"]) == ranks
     total = json.loads((one / "run.json").read_text())["particles"]
     assert sum(mpi["owned_particles"]) == total
-    assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["halo_bytes_per_step"] > 0
+    assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["exchange_bytes_per_step"] > 0
 
 
 @needs_mpi

@@ -536,7 +536,10 @@ class DistributedSimulation(Simulation):
             "imbalance_max": st.imbalance_max,
             "rebalances": st.rebalances,
             "redistributions": st.redistributions,
-            "halo_bytes_per_step": self.ex.sum_int(self.ex.bytes_sent) / steps,
+            # bytes all ranks send per step: the halo exchanges of the passes, and the
+            # migrations and halo rebuilds (their arrays' bytes, without pickling's)
+            "exchange_bytes_per_step": self.ex.sum_int(self.ex.bytes_sent) / steps,
+            "migration_bytes_per_step": self.ex.sum_int(self.ex.bytes_moved) / steps,
             "halo_exchanges_per_step": self.ex.exchanges / steps,
         }
         return info

@@ -56,7 +56,8 @@ class Exchanger:
         self.MPI = MPI
         self.size = comm.Get_size()
         self.rank = comm.Get_rank()
-        self.bytes_sent = 0  # halo exchanges, since the start
+        self.bytes_sent = 0  # by the halo exchanges of the passes, since the start
+        self.bytes_moved = 0  # by migrations and halo rebuilds (`alltoall_rows`)
         self.exchanges = 0
 
     # ------------------------------------------------------------------ halos
@@ -89,7 +90,7 @@ class Exchanger:
         migration and halo rebuild, not for every pass)."""
         out = [{k: np.ascontiguousarray(a[idx]) for k, a in arrays.items()} for idx in dest_idx]
         got = self.comm.alltoall(out)
-        self.bytes_sent += sum(
+        self.bytes_moved += sum(
             a.nbytes for r, d in enumerate(out) if r != self.rank for a in d.values()
         )
         return got
