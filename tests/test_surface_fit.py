@@ -131,3 +131,27 @@ def test_corrected_gradient_is_not_exact_there():
     print(f"B-corrected error {err:.2e}, fit error {np.abs(out[0, 0] - [1.0, 0.0]).max():.1e}")
     assert err > 1e-2
     assert np.abs(out[0, 0] - [1.0, 0.0]).max() < 1e-10
+
+
+@pytest.mark.parametrize("n, m", [(9, 2), (19, 3)])
+def test_one_elimination_for_all_components_is_the_one_column_solve(n, m):
+    """`_solve_columns` gives every column bit for bit what `_solve_inplace` gives it alone
+    (the fit solves its components with one elimination), pivoting included; a singular
+    system is refused by both."""
+    from rigidsph.numerics.consistent import _solve_inplace
+    from rigidsph.numerics.surface_fit import _solve_columns
+
+    rng = np.random.default_rng(n)
+    a = rng.standard_normal((n, n)) * 10.0 ** rng.integers(-3, 3, (n, 1))
+    a = a @ a.T + 1e-3 * np.eye(n)  # symmetric, graded rows: pivoting swaps rows
+    rhs = rng.standard_normal((n, m))
+    got = rhs.copy()
+    assert _solve_columns(a.copy(), got, n, 0.0)
+    for q in range(m):
+        col = rhs[:, q].copy()
+        assert _solve_inplace(a.copy(), col, n, 0.0)
+        assert np.array_equal(got[:, q], col), q
+    sing = a.copy()
+    sing[1] = sing[0]
+    assert not _solve_columns(sing.copy(), rhs.copy(), n, 0.0)
+    assert not _solve_inplace(sing.copy(), rhs[:, 0].copy(), n, 0.0)

@@ -33,7 +33,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .consistent import _solve_inplace
+from .consistent import SINGULAR_PIVOT
 from .indexing import as_index, pair_range
 
 FIT_ORDER = 3  # degree of the Taylor polynomial fitted at surface particles (docs/method.md)
@@ -59,6 +59,57 @@ def _fit_basis(y, expo, phi):
             for _ in range(expo[k, a]):
                 v *= y[a]
         phi[k] = v
+
+
+@njit(cache=True)
+def _solve_columns(g, rhs, n, ref):
+    """`numerics.consistent._solve_inplace` for the columns of ``rhs`` (n, m) at once: the
+    same elimination of g (its pivots and factors do not depend on the right-hand side), each
+    column updated and back-substituted as that function does one, so that every column's
+    solution is bit for bit the one-column solve's, for one elimination instead of m."""
+    m = rhs.shape[1]
+    scale = ref if ref > 0.0 else 0.0
+    for r in range(n):
+        for c in range(n):
+            v = abs(g[r, c])
+            if v > scale:
+                scale = v
+    if scale == 0.0:
+        return False
+    for k in range(n):
+        piv = k
+        best = abs(g[k, k])
+        for r in range(k + 1, n):
+            v = abs(g[r, k])
+            if v > best:
+                best = v
+                piv = r
+        if best < SINGULAR_PIVOT * scale:
+            return False
+        if piv != k:
+            for c in range(n):
+                t = g[k, c]
+                g[k, c] = g[piv, c]
+                g[piv, c] = t
+            for q in range(m):
+                t = rhs[k, q]
+                rhs[k, q] = rhs[piv, q]
+                rhs[piv, q] = t
+        inv = 1.0 / g[k, k]
+        for r in range(k + 1, n):
+            f = g[r, k] * inv
+            if f != 0.0:
+                for c in range(k, n):
+                    g[r, c] -= f * g[k, c]
+                for q in range(m):
+                    rhs[r, q] -= f * rhs[k, q]
+    for q in range(m):
+        for k in range(n - 1, -1, -1):
+            s = rhs[k, q]
+            for c in range(k + 1, n):
+                s -= g[k, c] * rhs[c, q]
+            rhs[k, q] = s / g[k, k]
+    return True
 
 
 @njit(cache=True, parallel=True)
@@ -124,15 +175,11 @@ def fitted_gradient_kernel(
                     m[r, c] += wr * phi[c]
                 for c in range(ncomp):
                     rhs[r, c] += wr * (u[j, c] - u[b, c])
-        ok = True
-        for c in range(ncomp):  # one elimination per component, on a copy of the system
-            g = m.copy()
-            col = rhs[:, c].copy()
-            if not _solve_inplace(g, col, nb, 0.0):
-                ok = False
-                break
-            for a in range(d):
-                grad_out[b - lo, c, a] = col[a] * inv_h
+        ok = _solve_columns(m, rhs, nb, 0.0)  # one elimination for all the components
+        if ok:
+            for c in range(ncomp):
+                for a in range(d):
+                    grad_out[b - lo, c, a] = rhs[a, c] * inv_h
         flag_out[b - lo] = 0 if ok else 1
         if not ok:
             for c in range(ncomp):

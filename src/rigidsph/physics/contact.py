@@ -11,19 +11,19 @@
   its particles; in 3-D the same holds for the `[[surfaces]]`). A free disk or sphere is
   represented by its centre grown by its radius, so that its gap is exact and its contact
   force central.
-* **Broad phase**: bodies are binned by their centres in cells of the largest reach
-  (2 × the largest bounding radius + ε), and each body meets only the bodies of its own and
-  the adjacent cells; wall-curve particles are filtered to those within reach of the body,
-  so no step forms a bodies × bodies or points × curve-points table.
+* **Broad phase**: the pairs of bodies whose bounding circles (spheres) come within ε come
+  from a cell grid over them (physics.packing.near_pairs, a Numba kernel), and only the
+  bodies whose bounding circle comes within ε of a box side or a wall-curve particle are
+  measured against the walls (`near_walls`), so no step forms a bodies × bodies or points ×
+  curve-points table, and a body far from everything costs nothing.
 """
 
 from __future__ import annotations
 
-from itertools import product
-
 import numpy as np
 
 from .bodies import FREE, WALL, Solids
+from .packing import near_pairs
 from .shapes import rotate, to_body, to_world
 
 ROUND = ("disk", "sphere")  # shapes represented by their centre grown by their radius
@@ -134,26 +134,43 @@ class Contact:
         return dist, nrm, pts[k[0]]
 
     def candidates(self) -> dict[int, list[int]]:
-        """For each free body, the other bodies whose bounding circles may come within ε
-        (cells of size ``cell`` over the centres), in increasing index."""
+        """For each free body (in increasing index), the other bodies whose bounding circles
+        come within ε (and a spacing, for round-off) of its own, in increasing index: every
+        body whose surface comes within ε (a cell grid over the bounding circles,
+        physics.packing.near_pairs)."""
         sol = self.sol
         bodies = sol.body_indices()
         if self.cell <= 0.0 or len(bodies) == 0:
             return {}
-        key = np.floor(sol.center[bodies] / self.cell).astype(np.int64)
-        cells: dict[tuple, list[int]] = {}
-        for b, kb in zip(bodies, map(tuple, key), strict=True):
-            cells.setdefault(kb, []).append(int(b))
-        out = {}
-        d = key.shape[1]
-        for b, kb in zip(bodies, key, strict=True):
-            if sol.kind[b] != FREE:
-                continue
-            near = []
-            for off in product((-1, 0, 1), repeat=d):
-                near.extend(cells.get(tuple(kb + np.array(off)), ()))
-            out[int(b)] = sorted(q for q in near if q != b)
+        bound = np.array([sol.shapes[k].bounding_radius for k in bodies])
+        pairs = near_pairs(sol.center[bodies], bound, reach=self.eps + self.dx)
+        out: dict[int, list[int]] = {int(b): [] for b in bodies if sol.kind[b] == FREE}
+        for a, b in bodies[pairs].tolist():
+            if a in out:
+                out[a].append(b)
+            if b in out:
+                out[b].append(a)
+        for targets in out.values():
+            targets.sort()
         return out
+
+    def near_walls(self, reach: float) -> np.ndarray:
+        """Whether each solid may come within ``reach`` of a box side or a wall curve's
+        particle (its bounding circle within ``reach`` and a spacing): the bodies for which
+        `gap_to_walls` can find a gap below ``reach``."""
+        sol = self.sol
+        near = np.zeros(len(sol.shapes), dtype=bool)
+        bodies = sol.body_indices()
+        if len(bodies) == 0:
+            return near
+        c = sol.center[bodies]
+        lim = np.array([sol.shapes[k].bounding_radius for k in bodies]) + reach + self.dx
+        for a, val, sgn in self.walls:
+            near[bodies] |= sgn * (c[:, a] - val) < lim
+        if len(self.curve_points):
+            pairs = near_pairs(self.curve_points, 0.0, c, lim)
+            near[bodies[np.unique(pairs[:, 1])]] = True
+        return near
 
     # ------------------------------------------------------------------ forces
     def __call__(self, system):
@@ -162,7 +179,10 @@ class Contact:
         force = np.zeros((S, d))
         torque = np.zeros_like(sol.omega)
         eps = self.eps
+        walls = self.near_walls(eps)
         for s, targets in self.candidates().items():
+            if not targets and not walls[s]:
+                continue  # nothing within ε
             pts = self.body_points(system, s)
             grow = float(self.inflate[s])
             for q in targets:
@@ -178,7 +198,9 @@ class Contact:
                 if sol.kind[q] == FREE:
                     force[q] -= f
                     torque[q] -= _cross(point - sol.center[q], f)
-            w = self.gap_to_walls(pts, sol.center[s], sol.shapes[s].bounding_radius + eps)
+            w = None
+            if walls[s]:
+                w = self.gap_to_walls(pts, sol.center[s], sol.shapes[s].bounding_radius + eps)
             if w is not None:
                 g, normal, point = w
                 g, point = g - grow, point - grow * normal
@@ -239,8 +261,6 @@ class Contact:
         round body against a box side, are measured at once from their centres, the others
         as the contact force measures them (`gap_to_body`), a wall curve's particle by the
         body's signed distance at it."""
-        from .packing import near_pairs
-
         sol = self.sol
         bodies = sol.body_indices()
         free = bodies[sol.kind[bodies] == FREE]
