@@ -3,7 +3,7 @@
 The decomposition's pieces are tested on one process; the runs launch ``mpiexec -n K
 rigidsph run`` (K = 2, 4, oversubscribed on a small machine) on a 2-D and a 3-D case with free
 bodies, walls and a periodic axis cut by the slabs (in 2-D a free ellipse in contact with the
-bottom wall across a cut, and a prescribed turning disk), and compare bodies.csv, the final
+bottom wall across a cut, lubrication on, and a prescribed turning disk), and compare bodies.csv, the final
 checkpoint's fields and the last snapshot with a single-process run of the same case: equal
 to round-off. The cases set ``numerics.resort_interval`` beyond their step count, so that the
 single-process particle order stays the initial one, which is the global order a decomposed
@@ -58,7 +58,7 @@ end = {end}
 name = "ellipse"
 shape = "ellipse"
 semi_axes = [0.0015, 0.001]
-center = [0.004, 0.0016]
+center = [0.004, 0.0014]
 angle = 0.2
 density = 1250.0
 velocity = [0.002, 0.0]
@@ -75,6 +75,9 @@ prescribed_angular_velocity = "20.0"
 
 [numerics]
 resort_interval = 1000000
+
+[contact]
+lubrication = true
 
 [output]
 interval = 0.00025
@@ -191,11 +194,11 @@ def _rigidsph(ranks: int, *args, check: bool = True) -> subprocess.CompletedProc
     return res
 
 
-def _run(tmp: Path, text: str, ranks: int, name: str) -> Path:
+def _run(tmp: Path, text: str, ranks: int, name: str, *sets: str) -> Path:
     case = tmp / f"{name}.toml"
     case.write_text(text)
     out = tmp / name
-    _rigidsph(ranks, "run", str(case), "--out", str(out), "--quiet")
+    _rigidsph(ranks, "run", str(case), "--out", str(out), "--quiet", *sets)
     return out
 
 
@@ -278,24 +281,34 @@ def test_3d_over_2_and_4_ranks(tmp_path):
     """The 3-D case (a free sphere, box walls, a periodic axis cut by the slabs) over 2 and 4
     ranks against one process: bodies.csv, the final fields and the last snapshot."""
     one = _run(tmp_path, CASE_3D, 1, "one")
+    # over 4 ranks the other writers: one VTKHDF file of snapshots, bodies.h5 beside the CSV
+    other = ("--set", "output.format=vtkhdf", "--set", "output.body_history=both")
     for ranks in (2, 4):
-        many = _run(tmp_path, CASE_3D, ranks, f"ranks{ranks}")
+        many = _run(tmp_path, CASE_3D, ranks, f"ranks{ranks}", *(other if ranks == 4 else ()))
         assert _largest_bodies_difference(one, many) <= TOL
         assert _largest_field_difference(one, many) <= TOL
         assert _snapshot_difference(one, many) <= TOL
         _check_run_json(one, many, ranks)
+    assert (many / "snapshots" / "particles.vtkhdf").is_file() and (many / "bodies.h5").is_file()
+    import pandas as pd
+
+    from rigidsph.io.results import load_body_history
+
+    h5, csv = load_body_history(many), pd.read_csv(many / "bodies.csv")  # (bodies.h5 first)
+    assert np.array_equal(h5["vx"].to_numpy(), csv["vx"].to_numpy())
 
 
 @needs_mpi
 def test_2d_over_2_ranks_resumed_on_4(tmp_path):
-    """The 2-D case (contact across a cut, a prescribed body) run over 2 ranks to
+    """The 2-D case (contact and lubrication across a cut, a prescribed body) run over 2 ranks to
     t = 0.00075 s, resumed on 4 ranks to 0.0015 s, against one process that stops and
     resumes at the same time (the step that ends a run is cut to reach its end exactly, so
     the time steps are those of a stopped run): bodies.csv, the final fields and the last
     snapshot equal to round-off; the outputs written once, by rank 0."""
     one = _run(tmp_path, CASE_2D.format(end=0.00075), 1, "one")
     _rigidsph(1, "resume", str(one), "--set", "time.end=0.0015", "--quiet")
-    assert np.abs(_checkpoint(one)["f_fc"]).max() > 0.0  # the ellipse's contact acts
+    assert np.abs(_checkpoint(one)["f_fc"]).max() > 0.0  # the ellipse's contact acts (and
+    # its lubrication, M27: −1.2e-3 N at t = 0.3 ms, not in the checkpoint)
     split = _run(tmp_path, CASE_2D.format(end=0.00075), 2, "split")
     _rigidsph(4, "resume", str(split), "--set", "time.end=0.0015", "--quiet")
     assert _largest_bodies_difference(one, split) <= TOL
