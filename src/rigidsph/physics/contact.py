@@ -317,7 +317,7 @@ class Contact:
             cp, owner = self.curve_points, self.curve_owner
             pairs = near_pairs(sol.center[free], bound[free], cp, 0.0)  # sorted by body
             ids, first = np.unique(pairs[:, 0], return_index=True)
-            for i, lo, hi in zip(ids, first, [*first[1:], len(pairs)], strict=True):
+            for i, lo, hi in zip(ids, first, [*first[1:], len(pairs)][: len(ids)], strict=True):
                 sk = int(free[i])
                 pts = cp[pairs[lo:hi, 1]]
                 shp = sol.shapes[sk]

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .packing import near_pairs
 from .shapes import Shape, rotate, to_body, to_world
 from .walls import WallParticles, lattice_counts
 
@@ -197,14 +198,47 @@ def build_particles(
         shape, c, ang = bodies[i]
         return body_signed_distance(shape, c, ang, pts, lower, upper, per, cutoff)
 
+    # the bodies' bounding circles, for the broad phases below (none on periodic axes, where
+    # every body is measured: minimum images)
+    centres = np.array([np.asarray(c, dtype=np.float64) for _, c, _ in bodies]).reshape(nb, d)
+    bounds = np.array([shape.bounding_radius for shape, _, _ in bodies])
+    broad = nb > 1 and not per.any()
+
     def min_clearance(pts: np.ndarray) -> np.ndarray:
-        """Smallest signed distance to any body or wall curve (a lower bound beyond ~3 dx)."""
+        """Smallest signed distance to any body or wall curve (exact within 3 dx of a body;
+        beyond, a lower bound above 3 dx, or inf). Each body is measured only at the points
+        near its bounding circle (a cell grid, physics.packing.near_pairs), which it gives
+        the values it gives them among all the points."""
         out = np.full(pts.shape[0], np.inf)
-        for i in range(nb):
-            out = np.minimum(out, body_sd(i, pts, cutoff=3.0 * dx))
+        cutoff = 3.0 * dx
+        if broad and len(pts):
+            pairs = near_pairs(pts, 0.0, centres, bounds, reach=cutoff + dx)
+            pairs = pairs[np.lexsort((pairs[:, 0], pairs[:, 1]))]  # by body, then point
+            ids, first = np.unique(pairs[:, 1], return_index=True)
+            for i, lo, hi in zip(ids, first, [*first[1:], len(pairs)][: len(ids)], strict=True):
+                at = pairs[lo:hi, 0]
+                out[at] = np.minimum(out[at], body_sd(int(i), pts[at], cutoff=cutoff))
+        else:
+            for i in range(nb):
+                out = np.minimum(out, body_sd(i, pts, cutoff=cutoff))
         for w in walls:
             out = np.minimum(out, w.distance_to_walls(pts))
         return out
+
+    def overlapping(ib: int) -> list[int]:
+        """The bodies other than ib whose bounding circles come within a spacing of its own
+        (all of them on periodic axes): the only ones that can hold one of its points."""
+        if not broad:
+            return [i for i in range(nb) if i != ib]
+        return [i for i in near_of.get(ib, ()) if i != ib]
+
+    near_of: dict[int, list[int]] = {}
+    if broad:
+        for i, j in near_pairs(centres, bounds, reach=dx + tol).tolist():
+            near_of.setdefault(i, []).append(j)
+            near_of.setdefault(j, []).append(i)
+        for v in near_of.values():
+            v.sort()
 
     # ---- fluid lattice, cut by solids --------------------------------------------------------
     fluid = fluid_lattice(lower, upper, dx)
@@ -260,9 +294,8 @@ def build_particles(
         p, n, ds = shape.surface(dx)
         x = to_world(p, c, ang)
         ok = ~_outside_domain(x, lower, upper, per, tol)
-        for i in range(nb):
-            if i != ib:
-                ok &= body_sd(i, x) >= -tol
+        for i in overlapping(ib):
+            ok &= body_sd(i, x) >= -tol
         for w in walls:
             ok &= w.distance_to_walls(x) >= -tol
         sx.append(x[ok])
@@ -306,8 +339,9 @@ def build_particles(
             p, vol = shape.ghosts(dx, ghost_layers)
             x = to_world(p, c, ang)
             ok = ~_outside_domain(x, lower, upper, per, tol)
-            for i in range(ib):
-                ok &= body_sd(i, x) >= -tol
+            for i in overlapping(ib):
+                if i < ib:
+                    ok &= body_sd(i, x) >= -tol
             for w in walls:
                 ok &= w.distance_to_walls(x) >= -tol
             gx.append(x[ok])
