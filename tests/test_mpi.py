@@ -12,9 +12,9 @@ run gathers its outputs in (a re-sort changes the order, not the values).
 Largest differences measured (relative to each quantity's largest magnitude; ``python
 tests/test_mpi.py`` prints them): 3-D, 1 process vs 2 and 4 ranks: bodies.csv 8.2e-15 and
 7.6e-15, final fields and last snapshot 1.5e-12 and 1.4e-12; 2-D vs 2 and 4 ranks:
-bodies.csv 1.2e-13 and 8.4e-14, fields 1.6e-13 and 1.4e-13; 2-D over 2 ranks resumed on 4:
-bodies.csv 1.4e-13, fields 1.1e-13; static ghosts over 2 ranks: bodies.csv 1.2e-13, fields
-3.1e-13. The tolerance is 1e-10.
+bodies.csv 3.5e-13 and 7.8e-14, fields 5.0e-14 and 4.1e-14; 2-D over 2 ranks resumed on 4:
+bodies.csv 8.6e-13, fields 1.0e-13; static ghosts over 2 ranks: bodies.csv 2.1e-13, fields
+5.9e-13. The tolerance is 1e-10.
 
 Skipped, with the reason, where mpi4py or mpiexec is missing (``pip install "rigidsph[mpi]"``).
 """

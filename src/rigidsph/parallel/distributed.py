@@ -68,18 +68,23 @@ class BodySurfaces:
         self.boundary = system.boundary
         self.solid = system.solid[sp][body].copy()
         self._body_x = system.body_x[sp][body].copy()
+        self._rows = {int(k): np.flatnonzero(self.solid == k) for k in np.unique(self.solid)}
+        self._x = np.empty_like(self._body_x)
+        self._pose = None  # the pose `_x` was placed at
 
     def particles_of(self, s: int) -> np.ndarray:
-        return np.flatnonzero(self.solid == s)
+        return self._rows.get(int(s), np.zeros(0, np.int64))
 
     @property
     def x(self) -> np.ndarray:
+        """World positions at the bodies' present pose (placed again only when it moved)."""
         sol = self.solids
-        out = np.empty_like(self._body_x)
-        for s in np.unique(self.solid):
-            m = self.solid == s
-            out[m] = to_world(self._body_x[m], sol.center[s], sol.orientation[s])
-        return out
+        pose = (sol.center.tobytes(), np.asarray(sol.orientation).tobytes())
+        if pose != self._pose:
+            for k, rows in self._rows.items():
+                self._x[rows] = to_world(self._body_x[rows], sol.center[k], sol.orientation[k])
+            self._pose = pose
+        return self._x
 
 
 class OnSurfaces:
@@ -254,8 +259,10 @@ class DistributedStepper(Stepper):
         pr = s.params
         fl = np.flatnonzero(mine["solid"] < 0)
         so = np.flatnonzero(mine["solid"] >= 0)
-        fl = fl[cell_sort_order(mine["x"][fl], pr.h, pr.box)]
-        so = so[cell_sort_order(mine["x"][so], pr.h, pr.box)]
+        if fl.size > 1:  # each group by cell, for the caches
+            fl = fl[cell_sort_order(mine["x"][fl], pr.h, pr.box)]
+        if so.size > 1:
+            so = so[cell_sort_order(mine["x"][so], pr.h, pr.box)]
         mine = {k: a[np.concatenate([fl, so])] for k, a in mine.items()}
         nfo, nso = fl.size, so.size
         # the halos: this rank's particles within h + skin of each other rank's slab
