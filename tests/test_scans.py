@@ -8,6 +8,7 @@ import pytest
 
 from rigidsph.solver.scans import (
     SCAN_BLOCK,
+    any_within,
     count_flagged,
     in_box,
     in_boxes,
@@ -156,6 +157,20 @@ def test_in_boxes_are_in_box_for_each_box(dim):
     assert found > 500
     start, idx = in_boxes(x, n, np.zeros((0, dim)), np.zeros(0))
     assert start.tolist() == [0] and len(idx) == 0
+
+
+def test_any_within_is_the_ball_test_of_each_box():
+    """Whether a box's candidates reach into the ball of its half-width (the clearance
+    safeguard skips the bodies whose candidates do not)."""
+    rng = np.random.default_rng(3)
+    n = SCAN_BLOCK + 9
+    x = rng.uniform(0.0, 1.0, (n, 2))
+    c = rng.uniform(0.0, 1.0, (300, 2))
+    r = rng.uniform(0.0, 0.02, 300)
+    start, idx = in_boxes(x, n, c, r)
+    got = any_within(x, start, idx, c, r)
+    want = [bool((((x - c[k]) ** 2).sum(1) < r[k] ** 2).any()) for k in range(len(c))]
+    assert got.tolist() == want and 0 < sum(want) < len(want)
 
 
 def test_count_flagged_is_numpys():

@@ -311,3 +311,26 @@ def _stride(gdims, a):
     for b in range(a + 1, gdims.shape[0]):
         st *= gdims[b]
     return st
+
+
+@njit(cache=True, parallel=True)
+def any_within(x, start, idx, centers, reaches):
+    """For each box k of `in_boxes` (``idx[start[k]:start[k + 1]]``), whether one of its
+    points lies within the distance ``reaches[k]`` of ``centers[k]`` (a ball, not the box;
+    a relative 1e-9 added for round-off): a body none of whose candidates does has none
+    within its bounding radius plus the reach of the clearance safeguard."""
+    nb, d = centers.shape
+    out = np.zeros(nb, np.bool_)
+    for k in prange(nb):
+        lim = reaches[k] * (1.0 + 1e-9)
+        lim2 = lim * lim
+        for s in range(start[k], start[k + 1]):
+            i = idx[s]
+            r2 = 0.0
+            for a in range(d):
+                t = x[i, a] - centers[k, a]
+                r2 += t * t
+            if r2 < lim2:
+                out[k] = True
+                break
+    return out
