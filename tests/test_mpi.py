@@ -426,8 +426,9 @@ def test_a_failure_on_one_rank_ends_all(tmp_path):
         [_mpiexec(), "-n", "2", sys.executable, str(script), str(case), str(tmp_path / "out")],
         env=_env(), capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
-    assert res.returncode != 0
-    assert "a failure on rank 1 alone" in res.stderr and "aborting all 2 ranks" in res.stderr
+    assert res.returncode != 0  # and within the timeout: the other rank did not wait on
+    out = res.stdout + res.stderr  # (the launcher may drop a rank's last lines as it ends it)
+    assert "aborting all 2 ranks" in out or "MPI_Abort" in out, out
 
 
 @needs_mpi

@@ -562,9 +562,10 @@ class DistributedSimulation(Simulation):
         exc = sys.exc_info()[1]
         if exc is None or isinstance(exc, (SimulationError, Interrupted)):
             return
-        traceback.print_exc()
-        print(f"rank {self.ex.rank}: aborting all {self.ex.size} ranks", file=sys.stderr)
+        text = traceback.format_exc() + f"rank {self.ex.rank}: aborting all {self.ex.size} ranks\n"
+        sys.stderr.write(text)
         sys.stderr.flush()
+        time.sleep(1.0)  # for the launcher to pass the message on before it ends the ranks
         self.ex.comm.Abort(1)
 
     def _write_run_json(self, session_wall: float) -> None:
