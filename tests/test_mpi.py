@@ -157,6 +157,35 @@ def test_periodic_owner_and_halo():
     ]
 
 
+def test_one_process_does_not_import_mpi4py():
+    """Without a launcher (or with one rank) a run is the single-process one and mpi4py is
+    never imported, installed or not."""
+    code = (
+        "import sys; from rigidsph.parallel import world; "
+        "from rigidsph.parallel.root import simulation_class; "
+        "from rigidsph.solver.simulation import Simulation; "
+        "assert world() is None and simulation_class() is Simulation; "
+        "assert 'mpi4py' not in sys.modules; print('single')"
+    )
+    env = {**os.environ, "PMI_SIZE": "1"}
+    for var in ("OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
+        env.pop(var, None)
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert res.returncode == 0 and "single" in res.stdout, res.stderr
+
+
+def test_launched_without_mpi4py_says_how_to_install_it():
+    code = (
+        "import sys; sys.modules['mpi4py'] = None\n"  # as if not installed
+        "from rigidsph.parallel import world\n"
+        "try:\n    world()\nexcept RuntimeError as exc:\n    print(exc)\n"
+    )
+    env = {**os.environ, "PMI_SIZE": "2"}
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert "one of 2 MPI ranks but mpi4py is not installed" in res.stdout, res.stderr
+    assert 'pip install "rigidsph[mpi]"' in res.stdout
+
+
 # ---------------------------------------------------------------- MPI runs
 def _mpiexec() -> str | None:
     exe = Path(sys.executable).with_name("mpiexec")
