@@ -214,7 +214,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     except _interrupt_types(runs):
         return _interrupted(out_dir)
-    if not args.quiet:
+    if not args.quiet and is_root():
         print(f"results in {out_dir}")
     return EXIT_OK
 
@@ -227,7 +227,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     threads = _check_threads(args.threads, args.wait)
     runs = importlib.import_module("rigidsph.solver.runs")  # via sys.modules
 
-    if not args.quiet:
+    if not args.quiet and is_root():
         print(f"resuming run in {out_dir}")
     try:
         runs.resume_run(
@@ -239,7 +239,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
         )
     except _interrupt_types(runs):
         return _interrupted(out_dir)
-    if not args.quiet:
+    if not args.quiet and is_root():
         print(f"results in {out_dir}")
     return EXIT_OK
 
