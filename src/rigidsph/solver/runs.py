@@ -240,7 +240,7 @@ def emit_case_warnings(case) -> list[str]:
     frame, level = sys._getframe(0), 1
     while frame is not None and str(Path(frame.f_code.co_filename).resolve()).startswith(package):
         frame, level = frame.f_back, level + 1
-    for message in messages:
+    for message in messages if is_root() else ():  # over several MPI ranks: once
         warnings.warn(message, CaseWarning, stacklevel=level)
     return messages
 
