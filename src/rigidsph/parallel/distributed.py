@@ -548,6 +548,9 @@ class DistributedSimulation(Simulation):
             "exchange_bytes_per_step": self.ex.sum_int(self.ex.bytes_sent) / steps,
             "migration_bytes_per_step": self.ex.sum_int(self.ex.bytes_moved) / steps,
             "halo_exchanges_per_step": self.ex.exchanges / steps,
+            # the largest resident memory of each rank so far (the whole system while it
+            # was built, and on rank 0 the gathered snapshots and checkpoints)
+            "peak_memory_mb": [round(m, 1) for m in self.ex.allgather(_peak_rss_mb())],
         }
         return info
 
@@ -574,6 +577,14 @@ class DistributedSimulation(Simulation):
             super()._write_run_json(session_wall)
         else:
             self.summary()  # its reductions are collective
+
+
+def _peak_rss_mb() -> float:
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB (bytes on macOS)
+    return peak / (2**20 if sys.platform == "darwin" else 2**10)
 
 
 def _contact_geometry(system):
