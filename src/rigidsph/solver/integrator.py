@@ -20,7 +20,7 @@ from ..physics import bodies as bd
 from ..physics.lubrication import make_lubrication
 from ..physics.shapes import rotate, to_body
 from .backend import NumbaBackend
-from .scans import count_flagged, in_boxes
+from .scans import any_within, count_flagged, in_boxes
 from .state import StepWork
 from .system import ParticleSystem
 from .update import fluid_volume
@@ -185,11 +185,13 @@ class Stepper:
             c = sol.center[k]
             if found is None:  # first, and again after a correction moved particles
                 first = j
-                found = in_boxes(x, s.nf, sol.center[bodies[j:]], reach[j:])
-            start, cands = found
+                centers = sol.center[bodies[j:]]
+                start, cands = in_boxes(x, s.nf, centers, reach[j:])
+                found = start, cands, any_within(x, start, cands, centers, reach[j:])
+            start, cands, near = found
             cand = cands[start[j - first] : start[j - first + 1]]  # scans.in_box's
-            if cand.size == 0:
-                continue
+            if cand.size == 0 or not near[j - first]:
+                continue  # none within the bounding radius + dmin: none closer than dmin
             loc = to_body(x[cand], c, sol.orientation[k])
             sd, nb = shp.distance_and_normal(loc)  # exact, body frame
             bad = sd < dmin
