@@ -1,7 +1,7 @@
 """The body work of a step at scale: many bodies against the same fluid without them.
 
     python benchmarks/bodies_scale.py [--dims 2 3] [--fluid 5e5] [--bodies 1000]
-                                      [--fluid3d 2.5e5] [--spheres 200] [--steps 3]
+                                      [--fluid3d 5e5] [--spheres 200] [--steps 3]
                                       [--rounds 2] [--threads 1] [--quick] [--json out.json]
 
 Two cases, each built twice in one process — with its bodies and without them (the same box,
@@ -21,11 +21,14 @@ both. Each step is timed whole: `Simulation.advance` (re-sort, the step) and the
 load average at its start (on a 2-core host a load above ~1 means another program shared the
 cores), ms per step with and without bodies, the cost per particle-step of each and their
 ratio, the **body work** — the share of the step with bodies above the cost of its particles
-at the rate without bodies, 1 − (t₀/N₀)·N/t — and the shares of the stepper's phases
-(`integrator.PhaseTimer`, as run.json's ``phase_seconds``: ``bodies`` is the solids' loads,
-surface traction, contact and lubrication; ``update`` includes the surface kinematics and the
-clearance safeguard; ``checks`` is `Simulation.check`). ``--quick``: small sizes (a check of
-the script in about a minute).
+at the rate without bodies, 1 − (t₀/N₀)·N/t, by wall time and by the process's CPU time (on
+one thread, the cost without the time other programs held the core) — and the shares of the
+stepper's phases (`integrator.PhaseTimer`, as run.json's ``phase_seconds``: ``bodies`` is the
+solids' loads — the fitted surface gradient, the traction sums, contact and lubrication;
+``update`` includes the surface kinematics and the clearance safeguard; ``checks`` is
+`Simulation.check`). At the end of each case, a table of each phase's ms per step with
+bodies, without (scaled to the particle count with bodies) and the excess, medians over the
+rounds. ``--quick``: small sizes (a check of the script in about a minute).
 """
 
 from __future__ import annotations
@@ -116,16 +119,18 @@ def timed_steps(sim, steps: int) -> dict:
     st.timer.t.clear()
     checks = 0.0
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     for _ in range(steps):
         sim.advance(1e9, check=False, max_steps=1)
         c0 = time.perf_counter()
         sim.check()
         checks += time.perf_counter() - c0
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     phases = {k: v / steps for k, v in st.timer.t.items()}
     phases["checks"] = checks / steps
     phases["untimed"] = wall / steps - sum(phases.values())
-    return {"s_per_step": wall / steps, "phases": phases}
+    return {"s_per_step": wall / steps, "cpu_s_per_step": cpu / steps, "phases": phases}
 
 
 def compare(label: str, d: dict, steps: int, rounds: int) -> dict:
@@ -149,6 +154,8 @@ def compare(label: str, d: dict, steps: int, rounds: int) -> dict:
         n_a, n_b = with_b.system.n, fluid.system.n
         cost_a, cost_b = a["s_per_step"] / n_a, b["s_per_step"] / n_b
         work = 1.0 - cost_b / cost_a
+        # by CPU time (one thread: the cost without the time other programs held the core)
+        cpu_work = 1.0 - (b["cpu_s_per_step"] / n_b) / (a["cpu_s_per_step"] / n_a)
         ph = a["phases"]
         share = {p: v / a["s_per_step"] for p, v in ph.items()}
         top = ", ".join(
@@ -158,7 +165,8 @@ def compare(label: str, d: dict, steps: int, rounds: int) -> dict:
             f"{label} round {k + 1}: load {load:.2f}; with bodies {1e3 * a['s_per_step']:.1f} ms"
             f"/step ({1e6 * cost_a:.3f} µs per particle-step), without {1e3 * b['s_per_step']:.1f}"
             f" ms/step ({1e6 * cost_b:.3f} µs); per particle-step {cost_a / cost_b:.3f}×; body "
-            f"work {100 * work:.1f} %; phases with bodies: {top}",
+            f"work {100 * work:.1f} % (by CPU time {100 * cpu_work:.1f} %); phases with bodies: "
+            f"{top}",
             flush=True,
         )
         out.append(
@@ -170,18 +178,45 @@ def compare(label: str, d: dict, steps: int, rounds: int) -> dict:
                 "particles_without": n_b,
                 "cost_ratio": cost_a / cost_b,
                 "body_work": work,
+                "body_work_cpu": cpu_work,
                 "bodies_phase_share": share.get("bodies", 0.0),
             }
         )
     med = statistics.median(r["body_work"] for r in out)
+    med_cpu = statistics.median(r["body_work_cpu"] for r in out)
     bph = statistics.median(r["bodies_phase_share"] for r in out)
+    # per phase: ms per step with bodies, without (scaled to the particles with bodies) and
+    # the excess, medians over the rounds
+    scale = with_b.system.n / fluid.system.n
+    names = sorted({p for r in out for p in r["with"]["phases"]} | {"total"})
+    rows = []
+    for p in names:
+
+        def ms(r, side, p=p):
+            v = r[side]["s_per_step"] if p == "total" else r[side]["phases"].get(p, 0.0)
+            return 1e3 * v
+
+        w = statistics.median(ms(r, "with") for r in out)
+        wo = statistics.median(scale * ms(r, "without") for r in out)
+        rows.append((p, w, wo))
+    rows.sort(key=lambda t: -(t[1] - t[2]) if t[0] != "total" else -1e300)
+    print(f"{label}: per phase, ms per step (medians; without bodies scaled by {scale:.3f}):")
+    for p, w, wo in rows:
+        print(f"    {p:20s} with {w:9.1f}   without {wo:9.1f}   excess {w - wo:+9.1f}")
     print(
-        f"{label}: median body work {100 * med:.1f} % of a step (goal ≤ 10 %); median "
+        f"{label}: median body work {100 * med:.1f} % of a step, by CPU time "
+        f"{100 * med_cpu:.1f} % (goal ≤ 10 %); median "
         f"'bodies' phase {100 * bph:.1f} %; loads "
         + ", ".join(f"{r['load_1min']:.2f}" for r in out),
         flush=True,
     )
-    return {"bodies": nb, "rounds": out, "median_body_work": med, "median_bodies_phase": bph}
+    return {
+        "bodies": nb,
+        "rounds": out,
+        "median_body_work": med,
+        "median_body_work_cpu": med_cpu,
+        "median_bodies_phase": bph,
+    }
 
 
 def main(argv=None) -> int:
@@ -189,7 +224,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dims", type=int, nargs="+", default=[2, 3], choices=[2, 3])
     ap.add_argument("--fluid", type=float, default=5e5, help="2-D fluid particles")
     ap.add_argument("--bodies", type=int, default=1000, help="2-D disks")
-    ap.add_argument("--fluid3d", type=float, default=2.5e5, help="3-D fluid particles")
+    ap.add_argument("--fluid3d", type=float, default=5e5, help="3-D fluid particles")
     ap.add_argument("--spheres", type=int, default=200, help="3-D spheres")
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--rounds", type=int, default=2)
@@ -206,14 +241,13 @@ def main(argv=None) -> int:
     threadpool.start(threads=a.threads)
     print(f"threads {a.threads}, load {os.getloadavg()[0]:.2f} at the start", flush=True)
     results = {}
-    if 2 in a.dims:
-        results["2d"] = compare("2-D", case_2d(a.fluid, a.bodies), a.steps, a.rounds)
-    if 3 in a.dims:
-        results["3d"] = compare("3-D", case_3d(a.fluid3d, a.spheres), a.steps, a.rounds)
-    if a.json:
-        a.json.write_text(
-            json.dumps({"args": vars(a) | {"json": str(a.json)}, **results}, indent=2)
-        )
+    for dim in a.dims:
+        d = case_2d(a.fluid, a.bodies) if dim == 2 else case_3d(a.fluid3d, a.spheres)
+        results[f"{dim}d"] = compare(f"{dim}-D", d, a.steps, a.rounds)
+        if a.json:  # after each case, so that a failure later keeps it
+            a.json.write_text(
+                json.dumps({"args": vars(a) | {"json": str(a.json)}, **results}, indent=2)
+            )
     return 0
 
 
