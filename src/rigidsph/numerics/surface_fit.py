@@ -37,6 +37,7 @@ from .consistent import SINGULAR_PIVOT
 from .indexing import as_index, pair_range
 
 FIT_ORDER = 3  # degree of the Taylor polynomial fitted at surface particles (docs/method.md)
+FIT_BLOCK = 64  # points per parallel work item of the fit
 
 
 def monomial_exponents(d: int, order: int) -> np.ndarray:
@@ -144,44 +145,50 @@ def fitted_gradient_kernel(
     nb = expo.shape[0]
     ncomp = u.shape[1]
     inv_h = 1.0 / h
-    for b in prange(lo, hi):
-        if not fit[owner[b]]:
-            flag_out[b - lo] = 0
-            for c in range(ncomp):
-                for a in range(d):
-                    grad_out[b - lo, c, a] = grad_in[b, c, a]
-            continue
-        m = np.zeros((nb, nb))
-        rhs = np.zeros((nb, ncomp))
+    nblk = (hi - lo + FIT_BLOCK - 1) // FIT_BLOCK
+    for blk in prange(nblk):
+        # the work arrays once per block of points, not per point (an allocation costs as
+        # much as a small fit)
+        m = np.empty((nb, nb))
+        rhs = np.empty((nb, ncomp))
         phi = np.empty(nb)
         y = np.zeros(3)
-        for p_ in pair_range(start, b):
-            j = as_index(nbr[p_])
-            if j >= nf and not with_solid:
-                continue
-            r2 = 0.0
-            for a in range(d):
-                y[a] = -dx[p_, a] * inv_h
-                r2 += y[a] * y[a]
-            q = math.sqrt(r2)
-            if q >= 1.0:
-                continue
-            om = 1.0 - q
-            wgt = om * om * om * om * (1.0 + 4.0 * q)  # Wendland C2 shape (σ cancels)
-            _fit_basis(y, expo, phi)
-            for r in range(nb):
-                wr = wgt * phi[r]
-                for c in range(nb):
-                    m[r, c] += wr * phi[c]
+        for b in range(lo + blk * FIT_BLOCK, min(hi, lo + (blk + 1) * FIT_BLOCK)):
+            if not fit[owner[b]]:
+                flag_out[b - lo] = 0
                 for c in range(ncomp):
-                    rhs[r, c] += wr * (u[j, c] - u[b, c])
-        ok = _solve_columns(m, rhs, nb, 0.0)  # one elimination for all the components
-        if ok:
-            for c in range(ncomp):
+                    for a in range(d):
+                        grad_out[b - lo, c, a] = grad_in[b, c, a]
+                continue
+            m[:, :] = 0.0
+            rhs[:, :] = 0.0
+            for p_ in pair_range(start, b):
+                j = as_index(nbr[p_])
+                if j >= nf and not with_solid:
+                    continue
+                r2 = 0.0
                 for a in range(d):
-                    grad_out[b - lo, c, a] = rhs[a, c] * inv_h
-        flag_out[b - lo] = 0 if ok else 1
-        if not ok:
-            for c in range(ncomp):
-                for a in range(d):
-                    grad_out[b - lo, c, a] = grad_in[b, c, a]
+                    y[a] = -dx[p_, a] * inv_h
+                    r2 += y[a] * y[a]
+                q = math.sqrt(r2)
+                if q >= 1.0:
+                    continue
+                om = 1.0 - q
+                wgt = om * om * om * om * (1.0 + 4.0 * q)  # Wendland C2 shape (σ cancels)
+                _fit_basis(y, expo, phi)
+                for r in range(nb):
+                    wr = wgt * phi[r]
+                    for c in range(nb):
+                        m[r, c] += wr * phi[c]
+                    for c in range(ncomp):
+                        rhs[r, c] += wr * (u[j, c] - u[b, c])
+            ok = _solve_columns(m, rhs, nb, 0.0)  # one elimination for all the components
+            if ok:
+                for c in range(ncomp):
+                    for a in range(d):
+                        grad_out[b - lo, c, a] = rhs[a, c] * inv_h
+            flag_out[b - lo] = 0 if ok else 1
+            if not ok:
+                for c in range(ncomp):
+                    for a in range(d):
+                        grad_out[b - lo, c, a] = grad_in[b, c, a]
