@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from rigidsph.io.case import Case
+from rigidsph.physics.bodies import WALL
 from rigidsph.solver.integrator import Stepper
 from rigidsph.solver.system import build_system
 
@@ -105,3 +106,26 @@ def test_tangential_shifting_points_away_from_every_wall_at_an_edge():
     full, tang = d["full"][far], d["tangential"][far]
     assert (normals @ full).min() < 0.0
     assert (normals @ tang).min() >= -1e-15 * np.linalg.norm(full)
+
+
+def test_bodies_keep_the_full_shifting():
+    """Case A (2-D, a disk in a channel): a fluid particle whose solid neighbours are all the
+    disk's is shifted alike by both modes, bit for bit, although the full displacement of
+    some of them points into the disk (the rule acts on walls only: behind a moving body the
+    full displacement fills the space it leaves, docs/method.md, M17)."""
+    r = Case.from_toml("single_disk").resolved
+    s = build_system(r)
+    st = Stepper(s, None)
+    d = _displacements(s, st, {})
+    nl = d["nl"]
+    kind = s.solids.kind[s.solid]
+    body_only, into_body = 0, 0
+    for i in range(s.nf):
+        js = nl.nbr[nl.start[i] : nl.start[i + 1]]
+        sj = js[js >= s.nf]
+        if sj.size == 0 or np.any(kind[sj] == WALL):
+            continue
+        body_only += 1
+        assert np.array_equal(d["full"][i], d["tangential"][i])
+        into_body += bool((s.normal[sj] @ d["full"][i]).min() < 0.0)
+    assert body_only > 0 and into_body > 0, (body_only, into_body)

@@ -114,7 +114,7 @@ class NumbaBackend:
         U.shift_kernel(
             self.dimt, s.nf, coef, w.shift, w.gradv, w.gradp, pr.c * pr.c, s.x, s.v, s.rho,
             self.box, self.eos, s.p, s.mass, s.vol, pr.shifting_walls == "tangential",
-            nl.start, nl.nbr, s.normal,
+            nl.start, nl.nbr, s.normal, s.solid, s.solids.kind,
         )  # fmt: skip
 
     def conserve_volume(self, target: float) -> float:

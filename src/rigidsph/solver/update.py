@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..numerics.indexing import as_index, pair_range
+from ..physics.bodies import WALL
 from ..physics.fluid import eos_pressure
 from .scans import norm2
 
@@ -47,15 +48,16 @@ def correct_move_kernel(nf, nrho, v0, rho0, dv1, dv2, dr1, dr2, dt, v, rho, x, b
 
 
 @njit(cache=True, inline="always")
-def wall_side_shift(i, nf, start, nbr, normal, d, s0, s1, s2):
+def wall_side_shift(i, nf, start, nbr, normal, solid, kind, d, s0, s1, s2):
     """The shifting displacement (s0, s1, s2) of fluid particle i without its parts towards
-    the solids beside it (M17, `numerics.shifting_walls = "tangential"`): for each solid
-    neighbour j in pair order, with n_j its normal into the fluid, δr ← δr − min(δr·n_j, 0) n_j.
-    Where the normals are orthogonal (the faces, edges and corners of a box) one sweep leaves
-    δr·n_j ≥ 0 for every j; a particle without solid neighbours keeps δr."""
+    the walls beside it (M17, `numerics.shifting_walls = "tangential"`): for each neighbour j
+    of a wall (``kind[solid[j]]`` = WALL: box walls and fixed surfaces, not bodies) in pair order,
+    with n_j its normal into the fluid, δr ← δr − min(δr·n_j, 0) n_j. Where the normals are
+    orthogonal (the faces, edges and corners of a box) one sweep leaves δr·n_j ≥ 0 for every
+    such j; a particle without wall neighbours keeps δr."""
     for q in pair_range(start, i):
         j = as_index(nbr[q])
-        if j >= nf:
+        if j >= nf and kind[solid[j]] == WALL:
             n0 = normal[j, 0]
             n1 = normal[j, 1] if d > 1 else 0.0
             n2 = normal[j, 2] if d > 2 else 0.0
@@ -70,12 +72,12 @@ def wall_side_shift(i, nf, start, nbr, normal, d, s0, s1, s2):
 @njit(cache=True, parallel=True)
 def shift_kernel(
     dimt, nf, coef, shift, gradv, gradp, c2, x, v, rho, box, eos, p, mass, vol, tangential,
-    start, nbr, normal,
+    start, nbr, normal, solid, kind,
 ):  # fmt: skip
     """Particle shifting (M17, M18): δr_i = coef · r̄_i² Σ_j r_ij/r_ij³ (the geometric
     part is ``shift`` on entry, from the step's neighbour search; on return it holds δr_i),
     r̄_i the mean neighbour distance, coef = β V_max Δt; with ``tangential`` a particle with
-    solid neighbours loses the part of δr_i towards the solid (`wall_side_shift`, M17); then
+    wall neighbours loses the part of δr_i towards the walls (`wall_side_shift`, M17); then
     φ_i += δr_i·⟨∇φ⟩_i for V and ρ (∇ρ = ∇P/c²). Then, in the same pass, P and ω = m/ρ from
     the shifted ρ (s4, ``eos`` = (P0, c², ρ0): the values of `ParticleSystem.eos` with
     ``volume``)."""
@@ -86,7 +88,7 @@ def shift_kernel(
         s1 = shift[i, 1] * coef if d > 1 else 0.0
         s2 = shift[i, 2] * coef if d > 2 else 0.0
         if tangential:
-            s0, s1, s2 = wall_side_shift(i, nf, start, nbr, normal, d, s0, s1, s2)
+            s0, s1, s2 = wall_side_shift(i, nf, start, nbr, normal, solid, kind, d, s0, s1, s2)
         sh = (s0, s1, s2)
         for a in range(d):
             shift[i, a] = sh[a]

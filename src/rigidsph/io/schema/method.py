@@ -121,11 +121,13 @@ NUMERICS = Section(
         Key(
             "shifting_walls",
             "choice",
-            "shifting next to solids: `full` is the paper's displacement (M17); `tangential` "
-            "drops, for a fluid particle with solid neighbours, the part of the displacement "
-            "towards the solids. One layer of surface particles stands for the half-space "
-            "behind it, so the full displacement pushes the fluid towards single-layer walls "
-            "wherever the flow is slow (docs/method.md, M17)",
+            "shifting next to walls: `full` is the paper's displacement (M17); `tangential` "
+            "drops, for a fluid particle with wall neighbours (box walls and fixed surfaces; "
+            "bodies keep the full displacement, which fills the space a moving body leaves "
+            "behind), the part of the displacement towards the walls. One layer of surface "
+            "particles stands for the half-space behind it, so the full displacement pushes "
+            "the fluid towards single-layer walls wherever the flow is slow (docs/method.md, "
+            "M17)",
             default="full",
             choices=("full", "tangential"),
             param="shifting_walls",
