@@ -86,6 +86,7 @@ def test_good_case_resolves_with_defaults():
         "checkpoints_kept": 2,
         "plot": True,
         "format": "vtu",
+        "body_history": "csv",
     }
     disk, ell, obst = r["bodies"]
     assert disk == {
