@@ -398,6 +398,10 @@ def _check_run_json(one: Path, many: Path, ranks: int) -> None:
     total = json.loads((one / "run.json").read_text())["particles"]
     assert sum(mpi["owned_particles"]) == total
     assert 1.0 <= mpi["imbalance_max"] < 1.1 and mpi["exchange_bytes_per_step"] > 0
+    # messages to the partners alone: per exchange, at most one per rank and RCB neighbour
+    sent, per = mpi["exchange_messages_per_step"], mpi["halo_exchanges_per_step"]
+    pairs = sum(map(len, mpi["neighbours"])) if "neighbours" in mpi else ranks * (ranks - 1)
+    assert 0 < sent <= per * pairs and mpi["migration_messages_per_step"] > 0
 
 
 @needs_mpi

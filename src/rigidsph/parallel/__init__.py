@@ -6,7 +6,8 @@ imports mpi4py and runs the single-process code unchanged; `world` says which it
 
 * `decomposition`: recursive coordinate bisection (the default) or slabs along one axis,
   weighted by particle count (``RIGIDSPH_DECOMPOSITION``), ownership, halo selection;
-* `exchange`: the halo plans and their exchange (``Alltoallv``), migration, reductions;
+* `exchange`: the halo plans and their exchange (messages to the partner ranks alone),
+  migration, reductions;
 * `distributed`: `DistributedBackend`, `DistributedStepper`, `DistributedSimulation`;
 * `root`: what only rank 0 does (the run folder, plots, reports) and its result broadcast.
 """

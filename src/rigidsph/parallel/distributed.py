@@ -236,6 +236,17 @@ class DistributedStepper(Stepper):
         self.placed = True
         self.rebalances += 1
 
+    def _tally(self, dest: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The particles every rank will own after a migration to ``dest`` (summed over
+        ranks), and whether some rank has particles for a rank that is not its partner (in
+        the same reduction; collective)."""
+        R, me = self.ex.size, self.ex.rank
+        other = np.ones(R, bool)
+        other[[me, *self.dec.partners(me)]] = False
+        local = np.bincount(dest, minlength=R).astype(np.float64)
+        total = self.ex.sum_ordered(np.append(local, float(other[dest].any())))
+        return total[:R], bool(total[R] > 0.0)
+
     def distribute(self, owned: dict) -> None:
         """Migrate the ``owned`` particles (this rank's, `CARRIED` arrays) to the ranks whose
         boxes hold them, placing the cuts again where the counts have drifted apart, and
@@ -245,16 +256,23 @@ class DistributedStepper(Stepper):
         if not self.placed:
             self._place(owned["x"])
         dest = self.dec.owner(owned["x"])
-        counts = ex.sum_ordered(np.bincount(dest, minlength=R).astype(np.float64))
+        counts, far = self._tally(dest)
         drift = dc.imbalance(counts)  # of the boxes as they were: what the steps ran with
         self.imbalance_max = max(self.imbalance_max, drift)
         if drift > REBALANCE:
             self._place(owned["x"])
             dest = self.dec.owner(owned["x"])
-            counts = ex.sum_ordered(np.bincount(dest, minlength=R).astype(np.float64))
+            counts, far = self._tally(dest)
         self.imbalance_last = dc.imbalance(counts)
         self.imbalance_max = max(self.imbalance_max, self.imbalance_last)
-        got = ex.alltoall_rows(owned, [np.flatnonzero(dest == r) for r in range(R)])
+        # to the partners alone where every rank's particles all go to partners (they moved
+        # less than the skin since the last rebuild, in boxes placed as they were), else to
+        # every rank (the first placement; a box edge moved far)
+        to = [np.flatnonzero(dest == r) for r in range(R)]
+        if far:
+            got = ex.alltoall_rows(owned, to)
+        else:
+            got = ex.neighbour_rows(owned, to, self.dec.partners(me))
         mine = {k: np.concatenate([g[k] for g in got]) for k in CARRIED}
         pr = s.params
         fl = np.flatnonzero(mine["solid"] < 0)
@@ -271,7 +289,7 @@ class DistributedStepper(Stepper):
             np.flatnonzero(self.dec.near(mine["x"], r)) if r in near else np.zeros(0, np.int64)
             for r in range(R)
         ]
-        halo = ex.alltoall_rows(mine, send)
+        halo = ex.neighbour_rows(mine, send, near)  # (partners: a symmetric relation)
         hf = np.array([int(np.count_nonzero(h["solid"] < 0)) for h in halo], np.int64)
         hs = np.array([h["solid"].size for h in halo], np.int64) - hf
         nf = nfo + int(hf.sum())
@@ -549,6 +567,10 @@ class DistributedSimulation(Simulation):
             "exchange_bytes_per_step": self.ex.sum_int(self.ex.bytes_sent) / steps,
             "migration_bytes_per_step": self.ex.sum_int(self.ex.bytes_moved) / steps,
             "halo_exchanges_per_step": self.ex.exchanges / steps,
+            # point-to-point messages all ranks send per step, likewise (a migration to
+            # every rank counts ranks - 1 per rank, one to the partners one per partner)
+            "exchange_messages_per_step": self.ex.sum_int(self.ex.messages_sent) / steps,
+            "migration_messages_per_step": self.ex.sum_int(self.ex.messages_moved) / steps,
             # the largest resident memory of each rank so far (the whole system while it
             # was built, and on rank 0 the gathered snapshots and checkpoints)
             "peak_memory_mb": [round(m, 1) for m in self.ex.allgather(_peak_rss_mb())],
