@@ -69,6 +69,7 @@ def test_good_case_resolves_with_defaults():
         "volume_conservation": True,
         "wall_pressure_solid_neighbours": False,
         "surface_gradient": "fitted",
+        "viscous_traction": "flux",
     }
     assert r["contact"] == {
         "enabled": True,

@@ -73,12 +73,22 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from rigidsph.io.case import Case
 from rigidsph.solver.simulation import Simulation
+
+# numerics keys every study's case takes (``--traction`` sets numerics.viscous_traction)
+NUMERICS: dict = {}
+
+
+def _numerics(**keys) -> dict:
+    return {**keys, **NUMERICS}
+
 
 SA_C02 = 51.53  # Sangani & Acrivos (1982), Table 1, square array, c = 0.2
 # Sangani & Acrivos (1982), Table 1, square array: F_cell/(μU) against the area fraction c
@@ -99,7 +109,7 @@ def couette_case(gap_cells: float, gradient: str, end: float = 0.4) -> dict:
         "fluid": {"viscosity": 0.01, "sound_speed": 0.05, "density": 1000.0},
         "resolution": {"dx": dx},
         "time": {"end": end},
-        "numerics": {"surface_gradient": gradient},
+        "numerics": _numerics(surface_gradient=gradient),
         "bodies": [
             {"name": "rotor", "shape": "disk", "radius": r1, "center": [side / 2, side / 2],
              "motion": "prescribed", "density": 1000.0, "prescribed_velocity": ["0", "0"],
@@ -133,7 +143,7 @@ def array_case(cells: int, gradient: str, end: float = 0.2) -> dict:
                   "body_force": [0.4, 0.0]},
         "resolution": {"dx": side / cells},
         "time": {"end": end},
-        "numerics": {"surface_gradient": gradient},
+        "numerics": _numerics(surface_gradient=gradient),
         "bodies": [{"name": "disk", "shape": "disk", "radius": radius,
                     "center": [side / 2, side / 2], "motion": "fixed"}],
     }  # fmt: skip
@@ -209,6 +219,7 @@ def settle_case(fraction: float, cells: int, end: float = 0.3) -> dict:
         "gravity": {"acceleration": [0.0, -p["g"]], "in_fluid": False},
         "resolution": {"dx": side / cells},
         "time": {"end": end},
+        "numerics": _numerics(),
         "bodies": [{"name": "disk", "shape": "disk", "radius": radius,
                     "center": [side / 2, side / 2], "density": p["rho_s"]}],
         "contact": {"enabled": False},
@@ -403,6 +414,54 @@ def translate_drag(gap_cells: float, gradient: str, end: float = 0.8) -> float:
     )
 
 
+def annulus_pressure_share(ratio: float = 2.0) -> float:
+    """The pressure's share of the exact Stokes drag on a cylinder translating at the centre of
+    a fixed cylindrical container, k = R2/R1 = ``ratio``: ψ = f(r) sin θ, f = A r³ + B r ln r
+    + C r + D/r with f(R1) = U R1, f'(R1) = U, f(R2) = f'(R2) = 0 (u_r = f cos θ/r, u_θ = −f'
+    sin θ); p = μ cos θ (8 A r − 2B/r), so the pressure drag is −πμ(8 A R1² − 2B) and the
+    viscous one πR1μ(f'' + f'/R1 − f/R1²) at R1 (0.7 at k = 2)."""
+    a, b = 1.0, ratio
+    f = lambda r: [r**3, r * math.log(r), r, 1 / r]  # noqa: E731
+    f1 = lambda r: [3 * r * r, math.log(r) + 1, 1.0, -1 / r**2]  # noqa: E731
+    f2 = lambda r: [6 * r, 1 / r, 0.0, 2 / r**3]  # noqa: E731
+    c = np.linalg.solve(np.array([f(a), f1(a), f(b), f1(b)]), [a, 1.0, 0.0, 0.0])
+    pressure = -math.pi * (8 * c[0] * a * a - 2 * c[1])
+    viscous = math.pi * a * (np.dot(f2(a), c) + np.dot(f1(a), c) / a - np.dot(f(a), c) / a**2)
+    return pressure / (pressure + viscous)
+
+
+def split_loads(study: str, size: float) -> dict:
+    """The drag's parts (validation/traction_split.py) as fractions of the reference load:
+    ``array`` at L/δ = ``size`` against the exact momentum balance Σm g (sampled as in
+    ``array``), ``translate`` at (R2 − R1)/δ = ``size`` against the exact drag (the mean of six
+    samples over t = 0.7–0.8 s)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from traction_split import totals, traction_parts
+
+    if study == "array":
+        case = array_case(int(size), "fitted")
+        name, times = "disk", np.linspace(0.1, 0.2, 21)
+    else:
+        case = couette_case(size, "fitted", end=0.8)
+        case["fluid"].update(viscosity=0.1, sound_speed=0.2)
+        case["bodies"][0].update(prescribed_velocity=["1e-4", "0"], prescribed_angular_velocity="0")
+        name, times = "rotor", np.linspace(0.7, 0.8, 6)
+    sim = Simulation(Case.from_dict(case).resolved, None)
+    k = sim.system.solids.names.index(name)
+    acc = {"pressure": 0.0, "tangential": 0.0, "normal": 0.0}
+    for t in times:
+        sim.advance(t)
+        for key, val in traction_parts(sim, k).items():
+            acc[key] += val[0] / times.size
+    if study == "array":
+        ref = float(sim.system.mass[: sim.system.nf].sum()) * 0.4
+    else:
+        ref = -4 * math.pi * 0.1 * 1e-4 / (math.log(2.0) - 3.0 / 5.0)
+    out = {key: val / ref for key, val in acc.items()}
+    out.update({f"total_{key}": val / ref - 1 for key, val in totals(acc).items()})
+    return out
+
+
 def momentum_exchange(diameter_cells: float, gradient: str, start: str) -> dict:
     """Total-momentum drift of a free disk and its fluid, and the impulses by part (see
     ``momentum``), as fractions of the initial momentum."""
@@ -425,7 +484,7 @@ def momentum_exchange(diameter_cells: float, gradient: str, start: str) -> dict:
                   "initial_velocity": [ux, "0"]},
         "resolution": {"dx": 2 * radius / diameter_cells},
         "time": {"end": end},
-        "numerics": {"surface_gradient": gradient},
+        "numerics": _numerics(surface_gradient=gradient),
         "bodies": [body],
         "contact": {"enabled": False},
     }  # fmt: skip
@@ -479,6 +538,8 @@ def _timed(study, sizes, *args):
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--traction", choices=("stress", "flux"),
+                    help="numerics.viscous_traction of every run (default: the case default)")  # fmt: skip
     sub = ap.add_subparsers(dest="study", required=True)
     c = sub.add_parser("couette")
     c.add_argument("--gaps", type=float, nargs="+", default=[12.5, 25.0, 50.0])
@@ -498,9 +559,31 @@ def main(argv=None) -> None:
     se.add_argument("--end", type=float, default=0.3)
     se.add_argument("--exchange", action="store_true",
                     help="the impulses by part over time instead (settle_exchange)")  # fmt: skip
+    sp = sub.add_parser("split")
+    sp.add_argument("--cells", type=int, nargs="+", default=[24, 28, 32, 36])
+    sp.add_argument("--gaps", type=float, nargs="+", default=[12.5, 25.0])
     pa = sub.add_parser("parts")
     pa.add_argument("--gaps", type=float, nargs="+", default=[12.5, 25.0])
     args = ap.parse_args(argv)
+    if args.traction:
+        NUMERICS["viscous_traction"] = args.traction
+    if args.study == "split":
+        share = annulus_pressure_share()
+        print("| flow | size | pressure | viscous, tangential | viscous, normal (exact 0) | "
+              "stress traction | flux traction | wall time |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|---|")
+        for study, sizes, label in (
+            ("array", args.cells, "L/δ"),
+            ("translate", args.gaps, "gap/δ"),
+        ):
+            for n, e, wt in _timed(split_loads, sizes, study):
+                ref = "" if study == "array" else f" (exact {share:.4f})"
+                tan = "" if study == "array" else f" (exact {1 - share:.4f})"
+                print(f"| {study} | {label} {n:g} | {e['pressure']:.4f}{ref} | "
+                      f"{e['tangential']:.4f}{tan} | {e['normal']:+.4f} | "
+                      f"{100 * e['total_stress']:+.2f} % | {100 * e['total_flux']:+.2f} % | "
+                      f"{wt:.0f} s |", flush=True)  # fmt: skip
+        return
     if args.study == "translate":
         print("| gradient | (R2 − R1)/δ | drag error at t = 0.8 s | order | wall time |")
         print("|---|---|---|---|---|")

@@ -60,12 +60,28 @@ def drag_factor(lam: float) -> float:
     return (1 - lam**5) / (1 - 2.25 * lam + 2.5 * lam**3 - 2.25 * lam**5 + lam**6)
 
 
+def pressure_share(lam: float = A / B) -> float:
+    """The pressure's share of the exact drag on a sphere translating at the centre of a fixed
+    spherical container, λ = a/b: ψ = f(r) sin²θ, f = A r⁴ + B r² + C r + D/r with f(a) =
+    U a²/2, f'(a) = U a, f(b) = f'(b) = 0 (u_r = 2 f cos θ/r², u_θ = −f' sin θ/r); p = μ cos θ
+    (20 A r + 2C/r²) and F = −8πμC, so the pressure drag's share is 1/3 + (10/3) A a³/C
+    (0.4946 at λ = ½; 1/3 unbounded)."""
+    a, b = 1.0, 1.0 / lam
+    row = lambda r: [r**4, r**2, r, 1 / r]  # noqa: E731
+    drow = lambda r: [4 * r**3, 2 * r, 1.0, -1 / r**2]  # noqa: E731
+    c = np.linalg.solve(np.array([row(a), drow(a), row(b), drow(b)]), [0.5, 1.0, 0.0, 0.0])
+    return 1.0 / 3.0 + 10.0 / 3.0 * c[0] * a**3 / c[2]
+
+
 def exact(motion: str, a: float = A, b: float = B, mu: float = MU) -> float:
     """The exact steady load's magnitude: torque (N m) for ``rotation``, drag (N) for
     ``translation``."""
     if motion == "rotation":
         return 8 * math.pi * mu * OMEGA * a**3 / (1 - (a / b) ** 3)
     return 6 * math.pi * mu * a * U * drag_factor(a / b)
+
+
+TRACTION: dict = {}  # numerics.viscous_traction, when ``--traction`` names one
 
 
 def container_case(n_across: float, motion: str, sound: float = SOUND, end: float = END) -> dict:
@@ -99,7 +115,7 @@ def container_case(n_across: float, motion: str, sound: float = SOUND, end: floa
         "gravity": {"acceleration": [0.0, 0.0, 0.0]},
         "resolution": {"dx": dx},
         "time": {"end": end},
-        "numerics": {"jitter": 0.0},
+        "numerics": {"jitter": 0.0, **TRACTION},
         "output": {"interval": end / 50},
     }
 
@@ -118,13 +134,17 @@ def run(n_across: float, motion: str, sound: float = SOUND, end: float = END) ->
     s = sim.system
     k = int(sim.body_ids[0])
     ld = sim.stepper.loads
-    samples, times = [], []
+    sys.path.insert(0, str(Path(__file__).parent))
+    from traction_split import totals, traction_parts
+
+    samples, times, parts = [], [], []
     while sim.t < end * (1 - 1e-12):
         sim.advance(min(end, sim.t + end / 200))
         if motion == "rotation":
             samples.append(float((ld.torque_pressure + ld.torque_viscous)[k, 2]))
         else:
             samples.append(float((ld.force_pressure + ld.force_viscous)[k, 0]))
+            parts.append({key: float(v[0]) for key, v in traction_parts(sim, k).items()})
         times.append(sim.t)
     times, samples = np.array(times), np.array(samples)
     extra = {}
@@ -145,6 +165,14 @@ def run(n_across: float, motion: str, sound: float = SOUND, end: float = END) ->
     late = times >= (1 - AVERAGE) * end
     value = -float(samples[late].mean())  # the load opposes the motion
     ref = exact(motion)
+    if parts:  # the drag's parts against the exact split (validation/traction_split.py)
+        mean = {key: -float(np.mean([p[key] for p, keep in zip(parts, late, strict=True) if keep]))
+                for key in parts[0]}  # fmt: skip
+        extra = {
+            "split": {key: v / ref for key, v in mean.items()},
+            "split_exact_pressure": pressure_share(),
+            **{f"rel_error_{key}": v / ref - 1 for key, v in totals(mean).items()},
+        }
     return {
         "motion": motion,
         "n_across": n_across,
@@ -193,13 +221,39 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def split_table(results: list[dict]) -> str:
+    """The translating sphere's drag by part (fractions of the exact drag) and the error of
+    each traction of M21 from the same run."""
+    rows = [r for r in results if "split" in r]
+    if not rows:
+        return ""
+    share = rows[0]["split_exact_pressure"]
+    lines = [
+        f"| D/δ | pressure (exact {share:.4f}) | viscous, tangential (exact {1 - share:.4f}) | "
+        "viscous, normal (exact 0) | stress traction | flux traction |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sp = r["split"]
+        lines.append(
+            f"| {r['n_across']:g} | {sp['pressure']:.4f} | {sp['tangential']:.4f} | "
+            f"{sp['normal']:+.4f} | {100 * r['rel_error_stress']:+.2f} % | "
+            f"{100 * r['rel_error_flux']:+.2f} % |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=float, nargs="+", default=[10, 15, 20, 30])
     ap.add_argument("--only", choices=("rotation", "translation"))
     ap.add_argument("--sound", type=float, default=SOUND)
     ap.add_argument("--quick", action="store_true", help="write to runs/sphere3d_quick/")
+    ap.add_argument("--traction", choices=("stress", "flux"),
+                    help="numerics.viscous_traction (default: the case default)")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.traction:
+        TRACTION["viscous_traction"] = args.traction
     motions = [args.only] if args.only else ["rotation", "translation"]
     out_dir = QUICK_OUT if args.quick else DOCS
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -219,8 +273,17 @@ def main(argv=None) -> int:
         "machine": platform.processor() or platform.machine(),
     }
     name = "sphere3d_results.json" if args.sound == SOUND else f"sphere3d_c{args.sound:g}.json"
-    (out_dir / name).write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+    if args.traction:
+        name = name.replace(".json", f"_{args.traction}.json")
+    path = out_dir / name
+    if args.only and path.exists():  # keep the other motion's results of an earlier run
+        kept = [r for r in json.loads(path.read_text())["results"] if r["motion"] != args.only]
+        old = json.loads(path.read_text())["meta"]
+        meta = {"runs": [*old.get("runs", [old]), meta]} if kept else meta
+        results = kept + results
+    path.write_text(json.dumps({"meta": meta, "results": results}, indent=1))
     print(table(results))
+    print(split_table(results))
     return 0
 
 

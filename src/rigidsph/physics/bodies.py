@@ -422,6 +422,7 @@ def surface_traction_sums(
     omega,
     mu,
     rigid_form,
+    normal_share,
     fp,
     fv,
     tp,
@@ -435,7 +436,10 @@ def surface_traction_sums(
     μ(∇V + ∇Vᵀ)·n is exactly μ(g + (g·n) n) with g = (∇V − W)·n, W the solid's rate of
     rotation (ω J in 2-D; 0 for walls, which translate). Only the normal derivative of the
     fit enters (M21). Without ``rigid_form`` the traction is μ(∇V + ∇Vᵀ)·n as the paper
-    writes it (M19, numerics.surface_gradient = "corrected"). Serial, hence deterministic."""
+    writes it (M19, numerics.surface_gradient = "corrected"). ``normal_share`` weighs the
+    term (g·n) n: 1 for the Newtonian stress μ(∇V + ∇Vᵀ)·n, 0 for the flux μ(∇V − W)·n = μ g
+    of the momentum equation's viscous term μ∇²V (numerics.viscous_traction = "flux", M21),
+    which is then used with either gradient. Serial, hence deterministic."""
     fp[:, :] = 0.0
     fv[:, :] = 0.0
     tp[:] = 0.0
@@ -448,11 +452,11 @@ def surface_traction_sums(
         px = pr * n0
         py = pr * n1
         k = i - lo
-        if rigid_form:
+        if rigid_form or normal_share != 1.0:
             om = 0.0 if kind[s] == WALL else omega[s]
             g0 = grad_wall[k, 0, 0] * n0 + grad_wall[k, 0, 1] * n1 + om * n1
             g1 = grad_wall[k, 1, 0] * n0 + grad_wall[k, 1, 1] * n1 - om * n0
-            gn = g0 * n0 + g1 * n1
+            gn = (g0 * n0 + g1 * n1) * normal_share
             vx = mu * (g0 + gn * n0) * ds[i]
             vy = mu * (g1 + gn * n1) * ds[i]
         else:
@@ -560,6 +564,7 @@ def surface_traction_sums_3d(
     omega,
     mu,
     rigid_form,
+    normal_share,
     fp,
     fv,
     tp,
@@ -582,7 +587,7 @@ def surface_traction_sums_3d(
         py = pr * n1
         pz = pr * n2
         k = i - lo
-        if rigid_form:
+        if rigid_form or normal_share != 1.0:
             if kind[s] == WALL:
                 w0 = 0.0
                 w1 = 0.0
@@ -597,7 +602,7 @@ def surface_traction_sums_3d(
             g0 -= w1 * n2 - w2 * n1
             g1 -= w2 * n0 - w0 * n2
             g2 -= w0 * n1 - w1 * n0
-            gn = g0 * n0 + g1 * n1 + g2 * n2
+            gn = (g0 * n0 + g1 * n1 + g2 * n2) * normal_share
             vx = mu * (g0 + gn * n0) * ds[i]
             vy = mu * (g1 + gn * n1) * ds[i]
             vz = mu * (g2 + gn * n2) * ds[i]

@@ -161,7 +161,8 @@ class NumbaBackend:
         kernel = bd.surface_traction_sums if s.params.dim == 2 else bd.surface_traction_sums_3d
         kernel(
             s.nf, self.solid_end(), s.solid, s.x, sol.center, s.normal, s.ds, s.p, s.params.p0,
-            w.grad_wall, sol.kind, sol.omega, s.params.mu, rigid_form, loads.force_pressure,
+            w.grad_wall, sol.kind, sol.omega, s.params.mu, rigid_form,
+            1.0 if s.params.viscous_traction == "stress" else 0.0, loads.force_pressure,
             loads.force_viscous, loads.torque_pressure, loads.torque_viscous,
         )  # fmt: skip
 

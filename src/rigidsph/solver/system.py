@@ -77,6 +77,7 @@ class Params:
     contact_k: float
     wall_pressure_solid_neighbours: bool
     surface_gradient: str  # ∇V of the traction: "fitted" (M20) or "corrected" (s5)
+    viscous_traction: str  # "stress" μ(∇V + ∇Vᵀ)·n or "flux" μ∇V·n (M21)
     neighbour_skin: float  # Verlet skin of the neighbour search, a fraction of h
     volume_conservation: bool  # keep Σ m/ρ of the fluid at its region's volume (M26)
     lubrication: bool  # the squeeze-film force below the resolved gap (M27)
