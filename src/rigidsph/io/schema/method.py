@@ -228,13 +228,13 @@ NUMERICS = Section(
         Key(
             "viscous_traction",
             "choice",
-            "viscous part of the surface traction on solids (M21): `\"stress\"` is the "
-            "Newtonian stress μ(∇V + ∇Vᵀ)·n; `\"flux\"` is μ(∇V − W)·n, the flux through "
+            'viscous part of the surface traction on solids (M21): `"stress"` is the '
+            'Newtonian stress μ(∇V + ∇Vᵀ)·n; `"flux"` is μ(∇V − W)·n, the flux through '
             "the surface of the momentum equation's viscous term μ∇²V (M7), so that the "
             "force on a body is what its surface passes to the fluid. The two are equal "
             "for an incompressible flow; they differ by μ (∂u_n/∂n) n, which vanishes in "
             "the exact flow and which the discrete flow carries as an error (docs/method.md, "
-            "M21). A run resolved before the key existed keeps `\"stress\"`",
+            'M21). A run resolved before the key existed keeps `"stress"`',
             default="flux",
             choices=("stress", "flux"),
             param="viscous_traction",
