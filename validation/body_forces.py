@@ -430,7 +430,7 @@ def annulus_pressure_share(ratio: float = 2.0) -> float:
     return pressure / (pressure + viscous)
 
 
-def split_loads(study: str, size: float) -> dict:
+def split_loads(size: float, study: str) -> dict:
     """The drag's parts (validation/traction_split.py) as fractions of the reference load:
     ``array`` at L/δ = ``size`` against the exact momentum balance Σm g (sampled as in
     ``array``), ``translate`` at (R2 − R1)/δ = ``size`` against the exact drag (the mean of six
