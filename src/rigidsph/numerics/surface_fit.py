@@ -20,6 +20,15 @@ at the boundary, so they are samples of the same field); static ghosts (inside a
 not. The coordinates are scaled by 1/h
 so that the system is O(1).
 
+The normal matrix Σ_j w_j φ(y_j) φ(y_j)ᵀ is accumulated in its upper triangle only, with the
+right-hand sides, four pairs at a time, and mirrored: an upper entry is the sum, in pair
+order, of the (w_j φ_r)·φ_c of the full accumulation bit for bit, its mirror replaces the
+(w_j φ_c)·φ_r that the full matrix had below the diagonal, which may differ in the last bit,
+so that the gradient differs from the full accumulation's at round-off (≈ 1e-12 relative;
+benchmarks/surface_fit.py measures it and the speed-up, docs/performance.md). The cubic
+monomials are unrolled (`_cubic_basis_2d`, `_cubic_basis_3d`) with the same values as the
+general loop.
+
 A point whose system is singular (too few or collinear neighbours: a relative pivot below
 `numerics.consistent.SINGULAR_PIVOT`, the elimination of B̂) keeps the corrected gradient it
 was given and is flagged.
@@ -51,15 +60,88 @@ def monomial_exponents(d: int, order: int) -> np.ndarray:
     return np.asarray(rows, dtype=np.int64)
 
 
+# the tables of ``monomial_exponents(d, 3)``, for which the kernel has unrolled monomials
+_CUBIC_2D = monomial_exponents(2, 3)
+_CUBIC_3D = monomial_exponents(3, 3)
+
+
 @njit(cache=True, inline="always")
 def _fit_basis(y, expo, phi):
-    """The monomials y^e of the rows of ``expo`` at the scaled offset y = (r_j − r_b)/h."""
+    """The monomials y^e of the rows of ``expo`` at the scaled offset y = (r_j − r_b)/h: for
+    each, the product of its factors taken axis by axis, left to right (y0·y0·y1 is
+    (y0·y0)·y1)."""
     for k in range(expo.shape[0]):
         v = 1.0
         for a in range(3):
             for _ in range(expo[k, a]):
                 v *= y[a]
         phi[k] = v
+
+
+@njit(cache=True, inline="always")
+def _cubic_basis_2d(y, phi):
+    """`_fit_basis` for the table ``monomial_exponents(2, 3)``, each monomial the product of
+    a lower one and one factor, in the same order of the factors, so bit for bit its values
+    (1·y0 = y0 exactly)."""
+    x = y[0]
+    z = y[1]
+    xx = x * x
+    xz = x * z
+    zz = z * z
+    phi[0] = x
+    phi[1] = z
+    phi[2] = xx
+    phi[3] = xz
+    phi[4] = zz
+    phi[5] = xx * x
+    phi[6] = xx * z
+    phi[7] = xz * z
+    phi[8] = zz * z
+
+
+@njit(cache=True, inline="always")
+def _cubic_basis_3d(y, phi):
+    """`_cubic_basis_2d` for ``monomial_exponents(3, 3)``."""
+    x = y[0]
+    v = y[1]
+    z = y[2]
+    xx = x * x
+    xv = x * v
+    vv = v * v
+    xz = x * z
+    vz = v * z
+    zz = z * z
+    phi[0] = x
+    phi[1] = v
+    phi[2] = z
+    phi[3] = xx
+    phi[4] = xv
+    phi[5] = vv
+    phi[6] = xz
+    phi[7] = vz
+    phi[8] = zz
+    phi[9] = xx * x
+    phi[10] = xx * v
+    phi[11] = xv * v
+    phi[12] = vv * v
+    phi[13] = xx * z
+    phi[14] = xv * z
+    phi[15] = vv * z
+    phi[16] = xz * z
+    phi[17] = vz * z
+    phi[18] = zz * z
+
+
+@njit(cache=True)
+def _same_table(expo, table):
+    """Whether ``expo`` is ``table`` row for row."""
+    if expo.shape[0] != table.shape[0]:
+        return False
+    for k in range(table.shape[0]):
+        for a in range(3):
+            if expo[k, a] != table[k, a]:
+                return False
+    return True
 
 
 @njit(cache=True)
@@ -100,10 +182,30 @@ def _solve_columns(g, rhs, n, ref):
         for r in range(k + 1, n):
             f = g[r, k] * inv
             if f != 0.0:
-                for c in range(k, n):
+                # unsigned bounds: Numba's wraparound test on a signed start kept LLVM from
+                # vectorising this loop (the same operations, element by element)
+                for c in range(np.uint64(k), np.uint64(n)):
                     g[r, c] -= f * g[k, c]
                 for q in range(m):
                     rhs[r, q] -= f * rhs[k, q]
+    if m == 2 or m == 3:
+        # the velocity's 2 or 3 components back-substituted side by side: each column's
+        # operations and their order as in the loop below, the sums in registers
+        for k in range(n - 1, -1, -1):
+            s0 = rhs[k, 0]
+            s1 = rhs[k, 1]
+            s2 = rhs[k, 2] if m == 3 else 0.0
+            for c in range(k + 1, n):
+                gkc = g[k, c]
+                s0 -= gkc * rhs[c, 0]
+                s1 -= gkc * rhs[c, 1]
+                if m == 3:
+                    s2 -= gkc * rhs[c, 2]
+            rhs[k, 0] = s0 / g[k, k]
+            rhs[k, 1] = s1 / g[k, k]
+            if m == 3:
+                rhs[k, 2] = s2 / g[k, k]
+        return True
     for q in range(m):
         for k in range(n - 1, -1, -1):
             s = rhs[k, q]
@@ -111,6 +213,38 @@ def _solve_columns(g, rhs, n, ref):
                 s -= g[k, c] * rhs[c, q]
             rhs[k, q] = s / g[k, k]
     return True
+
+
+@njit(cache=True, inline="always")
+def _add_four(m, pb, wb, nb, width):
+    """m[r, c] += (w·φ_r)·φ_c for the four pairs buffered in ``pb`` (4, width), ``wb``, in
+    their order, for r < nb and c ≥ r: each entry loaded and stored once for the four, its
+    sum the same sequence of roundings as four single updates (`_add_one`). The columns
+    start at the multiple of 4 at or below the diagonal (whole vectors; the entries left of
+    the diagonal are overwritten by the mirror) and run to ``width``: past the monomials
+    (and their zero padding) ``pb`` holds the pair's u_j − u_b, so that the same update
+    sums the right-hand sides (w·φ_r)·(u_j − u_b)."""
+    w0 = wb[0]
+    w1 = wb[1]
+    w2 = wb[2]
+    w3 = wb[3]
+    for r in range(nb):
+        a0 = w0 * pb[0, r]
+        a1 = w1 * pb[1, r]
+        a2 = w2 * pb[2, r]
+        a3 = w3 * pb[3, r]
+        # unsigned bounds, so that LLVM vectorises the loop (numerics.indexing)
+        for c in range(np.uint64(r // 4 * 4), np.uint64(width)):
+            m[r, c] = (((m[r, c] + a0 * pb[0, c]) + a1 * pb[1, c]) + a2 * pb[2, c]) + a3 * pb[3, c]
+
+
+@njit(cache=True, inline="always")
+def _add_one(m, pb, s, w, nb, width):
+    """`_add_four` for the one pair in row s of ``pb``, weight w."""
+    for r in range(nb):
+        a = w * pb[s, r]
+        for c in range(np.uint64(r // 4 * 4), np.uint64(width)):
+            m[r, c] += a * pb[s, c]
 
 
 @njit(cache=True, parallel=True)
@@ -145,13 +279,19 @@ def fitted_gradient_kernel(
     nb = expo.shape[0]
     ncomp = u.shape[1]
     inv_h = 1.0 / h
+    # the cubic tables' monomials unrolled (`_cubic_basis_2d`, the same values)
+    cubic = _same_table(expo, _CUBIC_3D) if d == 3 else d == 2 and _same_table(expo, _CUBIC_2D)
+    # the normal matrix's rows padded to whole 4-vectors, then the right-hand sides' columns
+    nbp = (nb + 3) // 4 * 4
+    width = nbp + (ncomp + 3) // 4 * 4
     nblk = (hi - lo + FIT_BLOCK - 1) // FIT_BLOCK
     for blk in prange(nblk):
         # the work arrays once per block of points, not per point (an allocation costs as
         # much as a small fit)
-        m = np.empty((nb, nb))
+        m = np.empty((nbp, width))  # [normal matrix | right-hand sides]
         rhs = np.empty((nb, ncomp))
-        phi = np.empty(nb)
+        pb = np.zeros((4, width))  # four pairs' [monomials | u_j − u_b] (the padding stays 0)
+        wb = np.empty(4)
         y = np.zeros(3)
         for b in range(lo + blk * FIT_BLOCK, min(hi, lo + (blk + 1) * FIT_BLOCK)):
             if not fit[owner[b]]:
@@ -161,7 +301,7 @@ def fitted_gradient_kernel(
                         grad_out[b - lo, c, a] = grad_in[b, c, a]
                 continue
             m[:, :] = 0.0
-            rhs[:, :] = 0.0
+            ns = 0  # pairs buffered in pb
             for p_ in pair_range(start, b):
                 j = as_index(nbr[p_])
                 if j >= nf and not with_solid:
@@ -175,13 +315,30 @@ def fitted_gradient_kernel(
                     continue
                 om = 1.0 - q
                 wgt = om * om * om * om * (1.0 + 4.0 * q)  # Wendland C2 shape (σ cancels)
-                _fit_basis(y, expo, phi)
-                for r in range(nb):
-                    wr = wgt * phi[r]
-                    for c in range(nb):
-                        m[r, c] += wr * phi[c]
-                    for c in range(ncomp):
-                        rhs[r, c] += wr * (u[j, c] - u[b, c])
+                phi = pb[ns]
+                if cubic and d == 3:
+                    _cubic_basis_3d(y, phi)
+                elif cubic and d == 2:
+                    _cubic_basis_2d(y, phi)
+                else:
+                    _fit_basis(y, expo, phi)
+                for c in range(ncomp):
+                    phi[nbp + c] = u[j, c] - u[b, c]
+                # the normal matrix's upper triangle and the right-hand sides, four pairs at
+                # a time
+                wb[ns] = wgt
+                ns += 1
+                if ns == 4:
+                    _add_four(m, pb, wb, nb, width)
+                    ns = 0
+            for s_ in range(ns):
+                _add_one(m, pb, s_, wb[s_], nb, width)
+            for r in range(nb):
+                for c in range(ncomp):
+                    rhs[r, c] = m[r, nbp + c]
+            for r in range(1, nb):  # the lower triangle mirrored from the upper
+                for c in range(r):
+                    m[r, c] = m[c, r]
             ok = _solve_columns(m, rhs, nb, 0.0)  # one elimination for all the components
             if ok:
                 for c in range(ncomp):
