@@ -560,8 +560,8 @@ def main(argv=None) -> None:
     se.add_argument("--exchange", action="store_true",
                     help="the impulses by part over time instead (settle_exchange)")  # fmt: skip
     sp = sub.add_parser("split")
-    sp.add_argument("--cells", type=int, nargs="+", default=[24, 28, 32, 36])
-    sp.add_argument("--gaps", type=float, nargs="+", default=[12.5, 25.0])
+    sp.add_argument("--cells", type=int, nargs="*", default=[24, 28, 32, 36])
+    sp.add_argument("--gaps", type=float, nargs="*", default=[12.5, 25.0])
     pa = sub.add_parser("parts")
     pa.add_argument("--gaps", type=float, nargs="+", default=[12.5, 25.0])
     args = ap.parse_args(argv)
