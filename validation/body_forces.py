@@ -87,7 +87,11 @@ NUMERICS: dict = {}
 
 
 def _numerics(**keys) -> dict:
-    return {**keys, **NUMERICS}
+    """The numerics of a study's case: ``keys``, then ``--traction``; the "corrected" gradient
+    is the paper's traction M19, hence with the Newtonian stress unless ``--traction`` says
+    otherwise (docs/method.md, M21)."""
+    paper = {"viscous_traction": "stress"} if keys.get("surface_gradient") == "corrected" else {}
+    return {**paper, **keys, **NUMERICS}
 
 
 SA_C02 = 51.53  # Sangani & Acrivos (1982), Table 1, square array, c = 0.2
