@@ -2,7 +2,8 @@
 
     python benchmarks/mpi_scaling.py [--case single_disk] [--dx 2e-4] [--steps 60]
                                      [--ranks 1 2] [--threads 1] [--set KEY=VALUE ...]
-                                     [--decomposition rcb slabs] [--weak] [--json FILE]
+                                     [--decomposition rcb slabs] [--weak] [--weak-by dx|domain]
+                                     [--json FILE]
 
 Runs ``rigidsph run CASE`` (``mpiexec -n K`` for K > 1, the mpiexec beside the Python
 executable or on PATH) for about ``--steps`` steps with ``--threads`` Numba threads per rank,
@@ -23,7 +24,10 @@ each into a fresh folder, and prints from its run.json:
   number of steps. It prints the particles per rank, the time per step, its ratio to K = 1,
   the weak-scaling efficiency E_w = (particle-steps/s per rank at K) / (particle-steps/s at
   K = 1) (= t(1)/t(K) where N/K is the same), the halo fraction, the bytes per halo particle
-  per step, the messages per step and the peak memory per rank.
+  per step, the messages per step and the peak memory per rank. ``--weak-by domain`` keeps δ
+  and makes the domain K times as long along its longest axis instead (the bodies where they
+  are): for cases whose δ must divide a periodic length, and the usual weak scaling of a
+  growing domain.
 
 ``--decomposition`` runs each K > 1 with each of the decompositions named
 (``RIGIDSPH_DECOMPOSITION``: "rcb", the default, or "slabs"). ``--json FILE`` writes every
@@ -44,6 +48,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -193,7 +199,10 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], dest="sets")
     ap.add_argument("--decomposition", nargs="+", choices=["rcb", "slabs"], default=[None])
     ap.add_argument("--weak", action="store_true",
-                    help="also weak scaling: δ K^(-1/d) at K ranks (the same particles per rank)")  # fmt: skip
+                    help="also weak scaling: the same particles per rank (see --weak-by)")  # fmt: skip
+    ap.add_argument("--weak-by", choices=("dx", "domain"), default="dx",
+                    help="dx: δ K^(-1/d) at K ranks; domain: the same δ in a domain K times "
+                         "as long along its longest axis (any δ the case takes)")  # fmt: skip
     ap.add_argument("--json", type=Path, default=None, help="write every measured number here")
     a = ap.parse_args(argv)
     from rigidsph.io.case import Case
@@ -222,20 +231,30 @@ def main(argv=None) -> int:
                 base = base or rec["particle_steps_per_second"]
                 print(_strong_row(rec, base))
         if a.weak:
-            print(f"weak scaling (dx / K^(1/{dim}) at K ranks, the same particles per rank):")
+            lo = [float(v) for v in resolved["domain"]["lower"]]
+            up = [float(v) for v in resolved["domain"]["upper"]]
+            axis = int(np.argmax(np.subtract(up, lo)))
+            how = (f"dx / K^(1/{dim})" if a.weak_by == "dx"
+                   else f"the domain K times as long along axis {axis}")  # fmt: skip
+            print(f"weak scaling ({how} at K ranks, the same particles per rank):")
             print(
                 "ranks  decomposition  dx (m)      particles  per rank  ms/step  t(K)/t(1)"
                 "  efficiency  halo/owned  B/halo particle/step  messages/step  peak MB (rank)"
             )
             wbase = None
             for k in sorted(set(a.ranks) | {1}):
-                dxk = a.dx * k ** (-1.0 / dim)
+                dxk = a.dx * k ** (-1.0 / dim) if a.weak_by == "dx" else a.dx
+                grow = []
+                if a.weak_by == "domain":
+                    upk = list(up)
+                    upk[axis] = lo[axis] + k * (up[axis] - lo[axis])
+                    grow = [f"domain.upper=[{','.join(repr(v) for v in upk)}]"]
                 for kind in a.decomposition if k > 1 else [None]:
                     if k == 1 and 1 in first:
                         rec = dict(first[1], series="weak")
                     else:
-                        info = run(a.case, _sets(resolved, dxk, a.steps, a.sets), k, a.threads,
-                                   Path(tmp) / f"w{k}_{kind}", kind)  # fmt: skip
+                        info = run(a.case, _sets(resolved, dxk, a.steps, a.sets + grow), k,
+                                   a.threads, Path(tmp) / f"w{k}_{kind}", kind)  # fmt: skip
                         info.setdefault("dim", dim)
                         rec = record(info, "weak", k, dxk)
                     per_rank = rec["particle_steps_per_second"] / k
