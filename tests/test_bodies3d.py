@@ -117,9 +117,9 @@ def test_traction_sums_3d_exact_cases():
 
 # the convergence study (validation/sphere3d.py, docs/validation.md "A sphere in a spherical
 # container"): at D/δ = 10 the torque is −2.98 % off (−0.25 % at 15, +0.10 % at 20) and the
-# drag +0.94 % (to 0.05 s; −3.01 % and +1.15 % in this test's 0.02 s); the bounds are those
-# errors with 0.5 % and 0.85 % of margin (the drag's late-time spread at 0.02 s is 2.3 %),
-# and the drag's is the issue's 2 % target at 10 particles per diameter
+# drag −1.82 % with the flux traction (+0.21 % at 15, +0.54 % at 20; to 0.05 s; −3.01 % and
+# −1.36 % in this test's 0.02 s); the torque's bound is its error with 0.5 % of margin, the
+# drag's the issue's 2 % target at 10 particles per diameter
 ROTATION_TOL_10 = 0.035
 TRANSLATION_TOL_10 = 0.02
 
