@@ -40,11 +40,11 @@ VARIANTS = {
 }
 
 
-def run(variants: list[str], out: Path, end: float, threads: int) -> None:
+def run(variants: list[str], out: Path, end: float, threads: int, extra=()) -> None:
     """Run each variant of case A's heavy disk into ``out/<variant>`` (a failed run leaves
-    its folder with run.json's ``error``)."""
+    its folder with run.json's ``error``); ``extra``: more KEY=VALUE for every variant."""
     for name in variants:
-        sets = [*BASE, *VARIANTS[name], f"time.end={end!r}"]
+        sets = [*BASE, *VARIANTS[name], *extra, f"time.end={end!r}"]
         cmd = ["rigidsph", "run", "single_disk", "--threads", str(threads),
                "--out", str(out / name)]  # fmt: skip
         for s in sets:
@@ -119,11 +119,13 @@ def main(argv=None) -> int:
     r.add_argument("--out", type=Path, default=Path("runs/impact"))
     r.add_argument("--end", type=float, default=0.5)
     r.add_argument("--threads", type=int, default=1)
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a case key for every variant (repeatable)")  # fmt: skip
     m = sub.add_parser("measure")
     m.add_argument("folders", nargs="+", type=Path)
     a = ap.parse_args(argv)
     if a.cmd == "run":
-        run(a.variants, a.out, a.end, a.threads)
+        run(a.variants, a.out, a.end, a.threads, a.set)
         return 0
     rows = [measure(f) for f in a.folders]
     print(table(rows))
