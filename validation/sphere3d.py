@@ -81,7 +81,7 @@ def exact(motion: str, a: float = A, b: float = B, mu: float = MU) -> float:
     return 6 * math.pi * mu * a * U * drag_factor(a / b)
 
 
-TRACTION: dict = {}  # numerics.viscous_traction, when ``--traction`` names one
+TRACTION: dict = {}  # numerics keys: viscous_traction from ``--traction``, others from ``--set``
 
 
 def container_case(n_across: float, motion: str, sound: float = SOUND, end: float = END) -> dict:
@@ -251,16 +251,26 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="write to runs/sphere3d_quick/")
     ap.add_argument("--traction", choices=("stress", "flux"),
                     help="numerics.viscous_traction (default: the case default)")  # fmt: skip
+    ap.add_argument("--end", type=float, default=END, help="the runs' end time (s)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a numerics key for every run, e.g. continuity_filter=4 (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
     if args.traction:
         TRACTION["viscous_traction"] = args.traction
+    import tomllib
+
+    for item in args.set:
+        key, value = item.split("=", 1)
+        TRACTION[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+    if args.set or args.end != END:
+        args.quick = True  # a probe, not the study: runs/sphere3d_quick/
     motions = [args.only] if args.only else ["rotation", "translation"]
     out_dir = QUICK_OUT if args.quick else DOCS
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
     for motion in motions:
         for n in args.n:
-            res = run(n, motion, args.sound)
+            res = run(n, motion, args.sound, args.end)
             print(json.dumps(res), flush=True)
             results.append(res)
     commit = subprocess.run(
