@@ -260,6 +260,8 @@ def main(argv=None) -> int:
     import tomllib
 
     for item in args.set:
+        if "=" not in item:
+            ap.error(f"--set {item!r}: expected KEY=VALUE, e.g. continuity_filter=4")
         key, value = item.split("=", 1)
         TRACTION[key.strip()] = tomllib.loads(f"v = {value}")["v"]
     if args.set or args.end != END:

@@ -1,5 +1,5 @@
 """The parts of the traction on one body, for the split studies of validation/body_forces.py
-(``split``) and validation/sphere3d.py (``--split``); docs/method.md, M21.
+(``split``) and validation/sphere3d.py (its translating sphere); docs/method.md, M21.
 
 At a no-slip rigid surface the velocity relative to the body's rigid motion has the gradient
 g ⊗ n, g = (∇V − W)·n (M21), and its normal part g·n = ∂u_n/∂n is the divergence of the
